@@ -91,14 +91,76 @@ def soft_update(target: nn.Module, source: nn.Module, tau: float):
         torch._foreach_lerp_(list(target.parameters()), list(source.parameters()), tau)
 
 
+class FusedAdam(torch.optim.Adam):
+    """torch.optim.Adam(fused=True) whose step() calls the fused kernel directly.
+
+    Same kernel, same state (exp_avg, exp_avg_sq, step per parameter, so state_dict and
+    checkpoints are torch's own) and bit-identical results; what it skips is the per-call Python
+    of Optimizer.step (state look-ups, grouping by device, profiler hooks): ~80 us per step, up
+    to 10 % of a TD3 update on one CPU thread (benchmarks/n1_overhead.py). The first step, a
+    step with a missing gradient, several parameter groups or a freshly loaded state go
+    through torch's own step()."""
+
+    def __init__(self, params, lr):
+        super().__init__(params, lr=lr, fused=True)
+        self._lists = None  # (params, exp_avgs, exp_avg_sqs, steps) of the one group
+
+    def load_state_dict(self, state_dict):
+        super().load_state_dict(state_dict)
+        self._lists = None  # the state tensors were replaced
+
+    def zero_grad(self, set_to_none: bool = True):
+        if not set_to_none:
+            return super().zero_grad(set_to_none=False)
+        for group in self.param_groups:
+            for p in group["params"]:
+                p.grad = None
+
+    @torch.no_grad()
+    def step(self, closure=None):
+        lists = self._lists
+        if (closure is not None or lists is None
+                or any(p.grad is None for p in lists[0])):
+            loss = super().step(closure)
+            self._lists = self._cache()
+            return loss
+        params, exp_avgs, exp_avg_sqs, steps = lists
+        group = self.param_groups[0]
+        beta1, beta2 = group["betas"]
+        torch._foreach_add_(steps, 1)
+        torch._fused_adam_(params, [p.grad for p in params], exp_avgs, exp_avg_sqs, [], steps,
+                           amsgrad=False, lr=group["lr"], beta1=beta1, beta2=beta2,
+                           weight_decay=group["weight_decay"], eps=group["eps"],
+                           maximize=group["maximize"])
+        return None
+
+    def _cache(self):
+        """The direct path's lists, when it applies: one group, plain Adam, every parameter
+        with a state on one device and dtype (what a fused call takes)."""
+        if len(self.param_groups) != 1:
+            return None
+        group = self.param_groups[0]
+        params = group["params"]
+        if (group["amsgrad"] or group["differentiable"] or group.get("decoupled_weight_decay")
+                or torch.is_tensor(group["lr"]) or any(p not in self.state for p in params)
+                or len({(p.device, p.dtype) for p in params}) != 1):
+            return None
+        state = [self.state[p] for p in params]
+        return (list(params), [s["exp_avg"] for s in state], [s["exp_avg_sq"] for s in state],
+                [s["step"] for s in state])
+
+
 def adam(params, lr):
     """Adam over the stacked parameters: elementwise, so members stay independent.
 
-    The fused kernel (one pass per parameter; same update rule, rounding-level differences)
-    where the device has one, else the foreach implementation. On one CPU thread the fused
-    step costs about half of foreach's (benchmarks/overhead_ablation.py)."""
+    The fused kernel (one pass per parameter; same update rule, rounding-level differences from
+    foreach) called through FusedAdam where the device has one, else torch's foreach
+    implementation. On one CPU thread the fused step costs about half of foreach's
+    (benchmarks/overhead_ablation.py)."""
     params = list(params)
-    try:
-        return torch.optim.Adam(params, lr=lr, fused=True)
-    except (RuntimeError, ValueError):  # no fused Adam for this device or dtype
-        return torch.optim.Adam(params, lr=lr, foreach=True)
+    if hasattr(torch, "_fused_adam_"):
+        try:
+            return FusedAdam(params, lr)
+        except (RuntimeError, ValueError):  # no fused Adam for this device or dtype
+            pass
+    return torch.optim.Adam(params, lr=lr, foreach=True)

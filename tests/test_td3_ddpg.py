@@ -1,4 +1,6 @@
 """TD3 and DDPG math on hand-checked cases, the member axis, the networks."""
+import copy
+
 import torch
 
 from algorithms import nets
@@ -29,6 +31,58 @@ def test_soft_update_moves_target_by_tau():
     nets.soft_update(target, source, 0.005)  # 0.005 + 0.005 * (1 - 0.005) = 0.009975
     for p in target.parameters():
         assert torch.allclose(p, torch.full_like(p, 0.009975))
+
+
+def _adam_pair(seed=0):
+    """Two copies of one small net, one under nets.adam, one under torch.optim.Adam(fused)."""
+    torch.manual_seed(seed)
+    net = nets.MLP(2, [3, 4, 1])
+    twin = nets.MLP(2, [3, 4, 1])
+    twin.load_state_dict(net.state_dict())
+    return (net, nets.adam(net.parameters(), 1e-2),
+            twin, torch.optim.Adam(twin.parameters(), lr=1e-2, fused=True))
+
+
+def _adam_step(net, opt, x, skip_last=False):
+    opt.zero_grad(set_to_none=True)
+    out = net(x)
+    out.square().sum().backward()
+    if skip_last:  # a parameter without a gradient this step: Adam leaves it and its state alone
+        net.last.bias.grad = None
+    opt.step()
+
+
+def test_adam_direct_fused_step_is_torchs_fused_adam_bit_for_bit():
+    net, opt, twin, ref = _adam_pair()
+    assert isinstance(opt, nets.FusedAdam)
+    x = torch.randn(2, 5, 3)
+    for i in range(6):  # the first step builds the state; the later ones take the direct call
+        _adam_step(net, opt, x * (i + 1), skip_last=(i == 3))
+        _adam_step(twin, ref, x * (i + 1), skip_last=(i == 3))
+        for p, q in zip(net.parameters(), twin.parameters()):
+            assert torch.equal(p, q)
+    assert opt._lists is not None  # the direct path was in use
+    assert opt.state[net.last.bias]["step"].item() == 5  # skipped once
+    assert torch.equal(opt.state[net.last.weight]["step"], ref.state[twin.last.weight]["step"])
+    assert net.last.weight.grad is not None
+    opt.zero_grad()
+    assert all(p.grad is None for p in net.parameters())
+
+
+def test_adam_direct_path_after_load_state_dict_uses_the_loaded_moments():
+    net, opt, twin, ref = _adam_pair(1)
+    x = torch.randn(2, 5, 3)
+    for model, optimiser in ((net, opt), (twin, ref)):  # the same story under both
+        for _ in range(3):
+            _adam_step(model, optimiser, x)
+        saved = copy.deepcopy((model.state_dict(), optimiser.state_dict()))
+        _adam_step(model, optimiser, 2 * x)  # moves away from the saved state ...
+        model.load_state_dict(saved[0])
+        optimiser.load_state_dict(saved[1])  # ... and comes back to it
+        for _ in range(3):
+            _adam_step(model, optimiser, x)
+    for p, q in zip(net.parameters(), twin.parameters()):
+        assert torch.equal(p, q)
 
 
 def test_member_init_depends_only_on_own_seed():
