@@ -17,6 +17,8 @@ Parts:
   3. Cold data: a memory-bound op (ReLU backward, the bias broadcast of baddbmm) on [256, 256]
      fp32 operands cycled through working sets of 0.5-32 MiB. An update's working set is several
      MiB, larger than this core's L2, so its small elementwise ops run at the cold-cache rates.
+  4. BAC's body (512 wide, batch 512): its activation kernels against exp and ReLU on the same
+     [512, 512] operand (ATen's ELU evaluates expm1, which is not vectorised like exp).
 """
 import argparse
 import sys
@@ -171,6 +173,23 @@ def cold_cache_rates(sizes_mib=(0.5, 2, 8, 32), n=300):
     return rows
 
 
+# ---- part 4: BAC's activations ------------------------------------------------------------------
+def activation_costs(n=100):
+    x = torch.randn(1, 512, 512)
+    kernels = {"elu (ATen)": torch.nn.functional.elu, "tanh": torch.tanh, "exp": torch.exp,
+               "expm1": torch.expm1, "relu": torch.relu,
+               "layer_norm": lambda v: torch.nn.functional.layer_norm(v, (512,))}
+    out = {}
+    for name, f in kernels.items():
+        for _ in range(5):
+            f(x)
+        t0 = time.thread_time()
+        for _ in range(n):
+            f(x)
+        out[name] = (time.thread_time() - t0) / n * 1e6
+    return out
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--repeats", type=int, default=9)
@@ -226,6 +245,11 @@ def main(argv=None):
     for r in rows:
         print(f"| {r['working set MiB']} | {r['relu backward']:.1f} | {r['bias broadcast']:.1f} |")
     out["cold_cache"] = rows
+
+    costs = activation_costs()
+    print("\n4. Elementwise kernels on one [512, 512] fp32 operand (BAC's layers), CPU us per call: "
+          + ", ".join(f"{k} {v:.0f}" for k, v in costs.items()))
+    out["bac_activations_us"] = costs
     if args.json:
         from algorithms.io import write_json_atomic
         write_json_atomic(args.json, out)
