@@ -6,8 +6,13 @@ every `decay_every` environment steps (paper Eq. decay_). See docs/alh_nnpg.md.
 
 The search is exact and is the method's cost: one batched search per actor step over all B
 states of all N members, looping over the action window in chunks of `nn_chunk` with a running
-min / argmin, on the training device, reading the replay buffer's ring storage in place.
+min / argmin, on the training device, reading the replay buffer's ring storage in place. With
+`nn_compile` (the default) each chunk runs as one torch.compile'd kernel (same indices and
+distances, 2.3-3x faster on one CPU thread: benchmarks/nnpg_search_cost.py); where compilation
+fails (no C++ compiler, no triton) the eager search takes over after one warning line.
 """
+import sys
+
 import torch
 
 from algorithms.base import per_member_mean
@@ -23,7 +28,10 @@ HYPERPARAMS = {
     "decay_rate": (0.97, "mu <- decay_rate * mu every decay_every environment steps"),
     "decay_every": (20_000, "environment steps between two decays of mu"),
     "nn_buffer_size": (200_000, "the anchor is searched among this many most recent stored actions"),
-    "nn_chunk": (0, "stored actions per chunk of the exact search; 0: 1024 on CPU (cache), 16384 on CUDA"),
+    "nn_chunk": (0, "stored actions per chunk of the exact search; 0: 1024 on CPU (cache), 8192 "
+                    "when compiled, 16384 on CUDA"),
+    "nn_compile": (True, "run each chunk of the search as one torch.compile'd kernel (same "
+                         "results; eager if compilation fails)"),
     "sup_reduce": ("mean", "(pi(s) - a~)^2 over action dims: mean (F.mse_loss) or sum (||.||_2^2)",
                    ("mean", "sum")),
 }
@@ -59,6 +67,48 @@ def chebyshev_nearest(query, segments, chunk):
     return best_idx, best
 
 
+def chunk_nearest(query, cols):
+    """min / argmin over one chunk cols [N, A, C] of max_k |q_k - a_k|: the search's inner
+    kernel, written to compile into one fused loop. Returns (distance [N, B], index [N, B])."""
+    d = (query[:, :, 0, None] - cols[:, None, 0, :]).abs()
+    for k in range(1, query.shape[2]):
+        d = torch.maximum(d, (query[:, :, k, None] - cols[:, None, k, :]).abs())
+    return d.min(dim=2)
+
+
+_COMPILED = {}  # process-wide: the compiled kernel, or None once compilation has failed
+
+
+def compiled_kernel():
+    """torch.compile(chunk_nearest), compiled on first use; None if compilation is unavailable."""
+    if "kernel" not in _COMPILED:
+        import torch._inductor.config as inductor_config
+        inductor_config.compile_threads = 1  # compile in this process: no worker pool to outlive it
+        _COMPILED["kernel"] = torch.compile(chunk_nearest, dynamic=False, fullgraph=True)
+    return _COMPILED["kernel"]
+
+
+def chebyshev_nearest_compiled(query, segments, chunk, kernel):
+    """chebyshev_nearest with every chunk through `kernel` (chunk_nearest compiled): the chunks
+    have one fixed size, the last one padded with +inf candidates (never nearer than a stored
+    action), so the kernel compiles once per (N, B, A, chunk). Same results and ties."""
+    n, b, a = query.shape
+    best = torch.full((n, b), float("inf"), device=query.device, dtype=query.dtype)
+    best_idx = torch.zeros(n, b, dtype=torch.long, device=query.device)
+    for rows, first in segments:
+        cols = rows.transpose(1, 2).contiguous()
+        for start in range(0, cols.shape[2], chunk):
+            piece = cols[:, :, start:start + chunk]
+            if piece.shape[2] < chunk:
+                pad = piece.new_full((n, a, chunk - piece.shape[2]), float("inf"))
+                piece = torch.cat([piece, pad], dim=2)
+            value, arg = kernel(query, piece)
+            better = value < best
+            best = torch.where(better, value, best)
+            best_idx = torch.where(better, arg + (first + start), best_idx)
+    return best_idx, best
+
+
 class NNPG(TD3):
     HYPERPARAMS = HYPERPARAMS
 
@@ -72,7 +122,8 @@ class NNPG(TD3):
         self._member_index = torch.arange(self.members, device=self.device)[:, None]
         if hp["nn_chunk"] < 0:
             raise ConfigError(f"bad value {hp['nn_chunk']} for 'nn_chunk': must be >= 0")
-        self.chunk = hp["nn_chunk"] or (16_384 if self.device.type == "cuda" else 1024)
+        self.chunk = hp["nn_chunk"] or (16_384 if self.device.type == "cuda"
+                                        else 8192 if hp["nn_compile"] else 1024)
 
     def mu_at(self, step):
         """Paper Eq. decay_: mu0 * decay_rate ** (step // decay_every), step = environment steps."""
@@ -98,8 +149,21 @@ class NNPG(TD3):
     @torch.no_grad()
     def nearest(self, query):
         """a~ [N, B, A] and its Chebyshev distance [N, B] for the policy actions query [N, B, A]."""
-        idx, dist = chebyshev_nearest(query, self.action_window(), self.chunk)
+        idx, dist = self._search(query, self.action_window())
         return self.replay.storage["act"][self._member_index, idx], dist
+
+    def _search(self, query, segments):
+        kernel = compiled_kernel() if self.hp["nn_compile"] else None
+        if kernel is not None:
+            try:
+                return chebyshev_nearest_compiled(query, segments, self.chunk, kernel)
+            except Exception as error:  # compilation failed (e.g. no C++ compiler): eager
+                _COMPILED["kernel"] = None
+                reason = str(error).strip().splitlines()[0][:200] if str(error).strip() else ""
+                print(f"NNPG: torch.compile of the nearest-neighbour search failed "
+                      f"({type(error).__name__}: {reason}); using the eager search",
+                      file=sys.stderr, flush=True)
+        return chebyshev_nearest(query, segments, self.chunk)
 
     def actor_step(self, batch, step):
         self._mu = self.mu_at(step)

@@ -3,11 +3,13 @@ the action window. Prints; measures nothing that a test asserts.
 
     python benchmarks/nnpg_search_cost.py                 # one CPU thread, HalfCheetah shapes
     python benchmarks/nnpg_search_cost.py --device cuda --threads 1
+    python benchmarks/nnpg_search_cost.py --skip-part1 --obs 348 --act 17   # Humanoid shapes
 
 Shapes: obs 17, act 6 (HalfCheetah), batch 256, hidden 256 (the paper's widths), one member.
 Part 1 times whole updates of TD3, ALH and NNPG in interleaved rounds (same process, same load);
 NNPG's window is full (nn_buffer_size actions stored). Part 2 times the search alone
-(NNPG.nearest over B = 256 policy actions) and a whole NNPG update for each window size.
+(NNPG.nearest over B = 256 policy actions), eager and compiled side by side, and a whole NNPG
+update for each window size.
 """
 import argparse
 import statistics
@@ -83,32 +85,48 @@ def part1(args, device):
         print(f"{name:<6} {ms:>10.2f} {ms / (td3 * 1e3):>7.2f}  {notes[name]}")
 
 
+def time_search(agent, query, repeats, device):
+    times = []
+    for _ in range(repeats):
+        sync(device)
+        start = time.perf_counter()
+        agent.nearest(query)
+        sync(device)
+        times.append(time.perf_counter() - start)
+    return statistics.median(times)
+
+
 def part2(args, device):
-    print(f"\n## NNPG's exact Chebyshev search vs the action window (B = {BATCH}, chunk {args.chunk})")
-    print(f"{'window':>9} {'search ms':>10} {'ns/pair':>8} {'update ms':>10} {'chunk MiB':>10}")
+    """The search alone, eager (nn_compile=false) and compiled (the default) side by side, and a
+    whole NNPG update with the default, for each window size."""
+    print(f"\n## NNPG's exact Chebyshev search vs the action window (B = {BATCH}, act {ACT})")
+    print(f"{'window':>9} {'eager ms':>9} {'compiled ms':>12} {'speed-up':>9} {'ns/pair':>8} "
+          f"{'update ms':>10}")
     query = torch.rand(1, BATCH, ACT, device=device) * 2 - 1
     for size in args.sizes:
         size = int(size)
         buffer = filled_buffer(size, device, seed=size)
-        agent = make("nnpg", device, nn_buffer_size=size, nn_chunk=args.chunk)
-        agent.attach_replay(buffer)
-        agent.nearest(query)  # warm-up
-        times = []
-        for _ in range(args.search_repeats):
-            sync(device)
-            start = time.perf_counter()
-            agent.nearest(query)
-            sync(device)
-            times.append(time.perf_counter() - start)
-        search = statistics.median(times)
-        update = time_updates(agent, buffer, args.size_updates, device)
-        chunk_mib = 2 * BATCH * min(agent.chunk, size) * 4 / 2**20
-        print(f"{size:>9.0e} {search * 1e3:>10.1f} {search / (BATCH * size) * 1e9:>8.2f} "
-              f"{update * 1e3:>10.1f} {chunk_mib:>10.1f}")
-        del buffer, agent
+        agents = {c: make("nnpg", device, nn_buffer_size=size, nn_chunk=args.chunk, nn_compile=c)
+                  for c in (False, True)}
+        for agent in agents.values():
+            agent.attach_replay(buffer)
+            agent.nearest(query)  # warm-up (and compilation)
+        same = all(torch.equal(x, y) for x, y in zip(agents[False].nearest(query),
+                                                      agents[True].nearest(query)))
+        times = {c: [] for c in agents}
+        for _ in range(args.search_repeats):  # interleaved
+            for c, agent in agents.items():
+                times[c].append(time_search(agent, query, 1, device))
+        eager, compiled = (statistics.median(times[c]) for c in (False, True))
+        update = time_updates(agents[True], buffer, args.size_updates, device)
+        print(f"{size:>9.0e} {eager * 1e3:>9.1f} {compiled * 1e3:>12.1f} {eager / compiled:>8.2f}x "
+              f"{compiled / (BATCH * size) * 1e9:>8.2f} {update * 1e3:>10.1f}"
+              + ("" if same else "  RESULTS DIFFER"))
+        del buffer, agents
 
 
 def main():
+    global OBS, ACT
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--threads", type=int, default=1)
@@ -121,7 +139,10 @@ def main():
     parser.add_argument("--search-repeats", type=int, default=3)
     parser.add_argument("--size-updates", type=int, default=3)
     parser.add_argument("--skip-part1", action="store_true")
+    parser.add_argument("--obs", type=int, default=OBS, help="observation dim (17: HalfCheetah)")
+    parser.add_argument("--act", type=int, default=ACT, help="action dim (6: HalfCheetah, 17: Humanoid)")
     args = parser.parse_args()
+    OBS, ACT = args.obs, args.act
     torch.set_num_threads(args.threads)
     device = torch.device(args.device)
     torch.manual_seed(0)

@@ -8,6 +8,7 @@ import pytest
 import torch
 
 from algorithms.alh import normalize
+from algorithms import nnpg
 from algorithms.nnpg import chebyshev_nearest
 from algorithms.replay import ReplayBuffer
 from algorithms.train import train
@@ -153,7 +154,9 @@ def brute_force(query, window):
     (50, 100, 45, 8),     # wrapped exactly: ptr 0, one piece
 ])
 def test_nnpg_neighbour_equals_brute_force_chebyshev_argmin(capacity, added, window, chunk):
-    agent = make_agent("nnpg", [0, 1], act_dim=3, nn_buffer_size=window, nn_chunk=chunk)
+    # the eager search (the compiled one is compared with it below)
+    agent = make_agent("nnpg", [0, 1], act_dim=3, nn_buffer_size=window, nn_chunk=chunk,
+                       nn_compile=False)
     buffer = filled_replay(2, 3, capacity, added, seed=capacity + added)
     agent.attach_replay(buffer)
     query = torch.rand(2, 64, 3, generator=torch.Generator().manual_seed(1)) * 2 - 1
@@ -176,6 +179,58 @@ def test_chebyshev_search_reads_the_ring_in_place():
     assert all(p.data_ptr() == storage[:, first].data_ptr() for p, first in pieces)  # views, no copy
     idx, _ = chebyshev_nearest(torch.zeros(1, 4, 2), pieces, chunk=3)
     assert ((idx >= 43) | (idx < 33)).all()
+
+
+def quantised_window_and_queries():
+    """Actions and queries on a coarse grid, so that many candidates tie for the nearest."""
+    g = torch.Generator().manual_seed(0)
+    acts = torch.randint(-2, 3, (2, 300, 3), generator=g).float() / 2
+    query = torch.randint(-4, 5, (2, 64, 3), generator=g).float() / 4
+    return [(acts[:, 100:], 100), (acts[:, :100], 0)], query  # a wrapped ring: two pieces
+
+
+@pytest.mark.parametrize("chunk", [64, 512])  # 200 and 100 not multiples of 64; 512 > a piece
+def test_compiled_search_equals_eager_search_with_ties(chunk):
+    segments, query = quantised_window_and_queries()
+    try:
+        idx, dist = nnpg.chebyshev_nearest_compiled(query, segments, chunk, nnpg.compiled_kernel())
+    except Exception as error:  # the agent falls back to eager then (the fallback test)
+        pytest.skip(f"torch.compile does not work on this machine: {type(error).__name__}")
+    ref_idx, ref_dist = chebyshev_nearest(query, segments, 7)
+    assert torch.equal(idx, ref_idx)  # the same candidate, ties to the earliest in segment order
+    assert torch.equal(dist, ref_dist)
+    assert (ref_dist == 0).any() and (ref_dist > 0).any()
+
+
+def test_nnpg_default_search_is_compiled_and_matches_eager():
+    buffer = filled_replay(2, 3, 50, 83, seed=5)
+    query = torch.rand(2, 64, 3, generator=torch.Generator().manual_seed(2)) * 2 - 1
+    results = []
+    for compile_ in (True, False):
+        agent = make_agent("nnpg", [0, 1], act_dim=3, nn_buffer_size=40, nn_compile=compile_)
+        agent.attach_replay(buffer)
+        results.append(agent.nearest(query))
+    assert make_agent("nnpg", [0]).chunk == 8192  # the compiled default chunk on a CPU
+    assert torch.equal(results[0][0], results[1][0]) and torch.equal(results[0][1], results[1][1])
+
+
+def test_failed_compilation_falls_back_to_eager_with_one_warning(monkeypatch, capsys):
+    def broken_kernel(query, cols):
+        raise RuntimeError("InductorError: no working C++ compiler\nsecond line")
+    monkeypatch.setitem(nnpg._COMPILED, "kernel", broken_kernel)
+    agent = make_agent("nnpg", [0, 1], act_dim=3, nn_buffer_size=40)
+    agent.attach_replay(filled_replay(2, 3, 50, 83, seed=5))
+    query = torch.rand(2, 16, 3, generator=torch.Generator().manual_seed(3)) * 2 - 1
+    first = agent.nearest(query)
+    second = agent.nearest(query)
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["NNPG: torch.compile of the nearest-neighbour search failed (RuntimeError: "
+                   "InductorError: no working C++ compiler); using the eager search"]
+    assert nnpg._COMPILED["kernel"] is None
+    eager = chebyshev_nearest(query, agent.action_window(), 16)
+    for got in (first, second):
+        assert torch.equal(got[1], eager[1])
+        assert torch.equal(got[0], agent.replay.storage["act"][agent._member_index, eager[0]])
 
 
 def test_nnpg_mu_schedule():
