@@ -14,6 +14,7 @@ fails (no C++ compiler, no triton) the eager search takes over after one warning
 import sys
 
 import torch
+from torch.utils._python_dispatch import _get_current_dispatch_mode
 
 from algorithms.base import per_member_mean
 from algorithms.registry import ConfigError
@@ -154,7 +155,8 @@ class NNPG(TD3):
 
     def _search(self, query, segments):
         kernel = compiled_kernel() if self.hp["nn_compile"] else None
-        if kernel is not None:
+        if kernel is not None and _get_current_dispatch_mode() is None:
+            # (under a TorchDispatchMode, e.g. FlopCounterMode, dynamo compiles nothing: eager)
             try:
                 return chebyshev_nearest_compiled(query, segments, self.chunk, kernel)
             except Exception as error:  # compilation failed (e.g. no C++ compiler): eager

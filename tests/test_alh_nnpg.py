@@ -214,6 +214,27 @@ def test_nnpg_default_search_is_compiled_and_matches_eager():
     assert torch.equal(results[0][0], results[1][0]) and torch.equal(results[0][1], results[1][1])
 
 
+def test_search_under_a_dispatch_mode_is_eager_and_keeps_the_compiled_kernel(monkeypatch):
+    """FlopCounterMode (the benchmarks' FLOP count) is a TorchDispatchMode, under which dynamo
+    compiles nothing: that call runs eagerly, and later calls still get the compiled kernel."""
+    from torch.utils.flop_counter import FlopCounterMode
+    calls = []
+
+    def counting_kernel(query, cols):
+        calls.append(cols.shape)
+        return nnpg.chunk_nearest(query, cols)
+    monkeypatch.setitem(nnpg._COMPILED, "kernel", counting_kernel)
+    agent = make_agent("nnpg", [0], act_dim=3, nn_buffer_size=40)
+    agent.attach_replay(filled_replay(1, 3, 50, 83, seed=5))
+    query = torch.rand(1, 16, 3, generator=torch.Generator().manual_seed(3)) * 2 - 1
+    with FlopCounterMode(display=False):
+        under_mode = agent.nearest(query)
+    assert calls == [] and nnpg._COMPILED["kernel"] is counting_kernel
+    outside = agent.nearest(query)
+    assert len(calls) == 2  # the window crosses the wrap point: two padded chunks
+    assert all(torch.equal(x, y) for x, y in zip(under_mode, outside))
+
+
 def test_failed_compilation_falls_back_to_eager_with_one_warning(monkeypatch, capsys):
     def broken_kernel(query, cols):
         raise RuntimeError("InductorError: no working C++ compiler\nsecond line")
