@@ -20,6 +20,7 @@ from torch import nn
 from algorithms.base import Agent, per_member_mean
 from algorithms.nets import MLP, Critics, Linear, adam, soft_update
 from algorithms.td3 import HYPERPARAMS as TD3_HYPERPARAMS
+from algorithms.td3 import TD3
 
 LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0  # softlearning / pytorch-sac clamp of the actor's log_std
 LOG_2 = math.log(2.0)
@@ -165,15 +166,8 @@ class SAC(Agent):
         soft_value = next_q - self.alpha * next_log_pi
         return batch["rew"] + self.hp["gamma"] * batch["not_done"] * soft_value
 
-    def critic_step(self, batch):
-        """J_Q = sum_n (Q_n(s, a) - y)^2, per-member batch mean."""
-        y = self.target_q(batch)
-        qs = self.critic(batch["obs"], batch["act"])
-        per_member = sum(per_member_mean((q - y) ** 2) for q in qs)
-        self.critic_opt.zero_grad(set_to_none=True)
-        per_member.sum().backward()
-        self.critic_opt.step()
-        return {"critic_loss": per_member.detach(), "q_mean": per_member_mean(qs[0]).detach()}
+    # J_Q = sum_n (Q_n(s, a) - y)^2, per-member batch mean: TD3's critic step, with SAC's target_q
+    critic_step = TD3.critic_step
 
     def actor_step(self, batch):
         """J_pi = alpha * log pi(a|s) - min_n Q_n(s, a), a ~ pi(s): (diagnostics, log pi)."""

@@ -467,6 +467,13 @@ def _interval_panel(ax, names, values, lows, highs, xlabel, color_of, ref_line=N
         ax.axvline(ref_line, color="0.4", ls="--", lw=0.8)
 
 
+def _suite_panels(suites):
+    """One row of panels, one per suite (one empty panel when there is none): (fig, axes)."""
+    n = max(len(suites), 1)
+    fig, axes = plt.subplots(1, n, figsize=(4.2 * n, 3.4), squeeze=False)
+    return fig, list(axes.flat)
+
+
 def probability_of_improvement_figure(tidy: pd.DataFrame, out_prefix, target: str = "ebp",
                                       baselines=None, suites=None, reps: int = POI_REPS,
                                       seed: int = 0, last_k: int = 1, at_step: int | None = None,
@@ -483,9 +490,7 @@ def probability_of_improvement_figure(tidy: pd.DataFrame, out_prefix, target: st
     scores = final_scores(tidy, last_k, at_step)
     notes = list(scores.attrs["notes"])
     suites = _suites(scores, suites)
-    fig, axes = plt.subplots(1, max(len(suites), 1), figsize=(4.2 * max(len(suites), 1), 3.4),
-                             squeeze=False)
-    axes = list(axes.flat)
+    fig, axes = _suite_panels(suites)
     rows = []
     for ax, suite in zip(axes, suites):
         s = scores[scores["suite"] == suite]
@@ -636,9 +641,7 @@ def performance_profile_figure(tidy: pd.DataFrame, reference_scores, out_prefix,
     scores = normalise_scores(final_scores(tidy, last_k, at_step), reference_scores)
     notes = list(scores.attrs["notes"])
     suites = _suites(scores, suites)
-    fig, axes = plt.subplots(1, max(len(suites), 1), figsize=(4.2 * max(len(suites), 1), 3.4),
-                             squeeze=False)
-    axes = list(axes.flat)
+    fig, axes = _suite_panels(suites)
     rows = []
     for ax, suite in zip(axes, suites):
         s = scores[scores["suite"] == suite]

@@ -137,6 +137,20 @@ def _run_meta(rec: dict, problems: list) -> dict:
             "run": run}
 
 
+def _readable_runs(records, filename, required, problems):
+    """(record, run.json meta, the run's `filename` table) for each record whose files read;
+    the others are skipped and reported in `problems`."""
+    for record in records:
+        rec = _check_record(record)
+        try:
+            meta = _run_meta(rec, problems)
+            table = read_strict_csv(rec["run_dir"] / filename, required, allow_empty=True)
+        except RunFileError as err:
+            _report(problems, f"SKIPPED {err}")
+            continue
+        yield rec, meta, table
+
+
 def load_runs(records, problems: list | None = None) -> pd.DataFrame:
     """One row per (run, evaluation): columns TIDY_COLUMNS.
 
@@ -146,14 +160,7 @@ def load_runs(records, problems: list | None = None) -> pd.DataFrame:
     run.json are skipped and reported (see the module docstring)."""
     problems = [] if problems is None else problems
     frames = []
-    for record in records:
-        rec = _check_record(record)
-        try:
-            meta = _run_meta(rec, problems)
-            ev = read_strict_csv(rec["run_dir"] / "eval.csv", EVAL_REQUIRED, allow_empty=True)
-        except RunFileError as err:
-            _report(problems, f"SKIPPED {err}")
-            continue
+    for rec, meta, ev in _readable_runs(records, "eval.csv", EVAL_REQUIRED, problems):
         frame = pd.DataFrame({
             **{k: rec[k] for k in RECORD_KEYS},
             "step": ev["step"],
@@ -181,14 +188,7 @@ def load_diagnostics(records, problems: list | None = None) -> pd.DataFrame:
     diagnostics.csv or run.json are skipped and reported."""
     problems = [] if problems is None else problems
     frames = []
-    for record in records:
-        rec = _check_record(record)
-        try:
-            meta = _run_meta(rec, problems)
-            diag = read_strict_csv(rec["run_dir"] / "diagnostics.csv", ["step"], allow_empty=True)
-        except RunFileError as err:
-            _report(problems, f"SKIPPED {err}")
-            continue
+    for rec, meta, diag in _readable_runs(records, "diagnostics.csv", ["step"], problems):
         keys = pd.DataFrame({k: [rec[k]] * len(diag) for k in RECORD_KEYS})
         frame = pd.concat([keys, diag.reset_index(drop=True)], axis=1)
         frame["status"] = meta["status"]
