@@ -5,16 +5,17 @@ algorithms/ebp.py, which owns the critics; this module is the network and Eq. (R
 Encoder p_omega(s, a): concat(s, a) -> hidden -> hidden (ReLU) -> mean and log_std heads of a
 latent of size 2 * |A|, log_std clamped to [-4, 15]. Decoder q_omega(s, z): concat(s, z) ->
 hidden -> hidden (ReLU) -> |A|, squashed by scale * tanh(.) + bias onto the action bounds
-(BCQ's max_action * tanh; the bias only matters for asymmetric bounds).
+(BCQ's max_action * tanh; the bias only matters for asymmetric bounds). Sampling without the
+encoder (z ~ N(0, I), clipped) is EBP's `prior_z` (algorithms/ebp.py), whose clip is a switch.
 """
 import torch
 from torch import nn
 
 from algorithms.base import per_member_mean
+from algorithms.ebp_diagnostics import kl_per_dim
 from algorithms.nets import Linear
 
 LOG_STD_MIN, LOG_STD_MAX = -4.0, 15.0  # BCQ's clamp of the encoder's log std
-SAMPLE_Z_CLIP = 0.5  # BCQ: z ~ N(0, I) clipped to [-0.5, 0.5] when decoding without the encoder
 
 
 class QCVAE(nn.Module):
@@ -59,4 +60,4 @@ def recon_loss(recon, act):
 def kl_loss(mean, std):
     """Second term of Eq. (Rec): KL(N(mean, std^2) || N(0, I)) in BCQ's form
     -0.5 * (1 + log std^2 - mean^2 - std^2), mean over batch and latent dims, per member -> [N]."""
-    return per_member_mean(-0.5 * (1 + torch.log(std.pow(2)) - mean.pow(2) - std.pow(2)))
+    return kl_per_dim(mean, std).mean(dim=1)

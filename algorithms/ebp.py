@@ -15,8 +15,9 @@ paper is ambiguous are in docs/ebp.md.
 import torch
 import torch.nn.functional as F
 
+from algorithms import ebp_diagnostics as mech
 from algorithms.base import per_member_mean
-from algorithms.cvae import SAMPLE_Z_CLIP, QCVAE, kl_loss, recon_loss
+from algorithms.cvae import QCVAE, recon_loss
 from algorithms.ddpg import HYPERPARAMS as DDPG_HYPERPARAMS
 from algorithms.nets import adam, init_members_from_seeds
 from algorithms.td3 import HYPERPARAMS as TD3_HYPERPARAMS
@@ -37,6 +38,10 @@ EBP_EXTRAS = {
     "cvae_hidden": (750, "width of the two hidden layers of the Q-CVAE encoder and decoder"),
     "cvae_lr": (3e-4, "Adam learning rate of the Q-CVAE"),
     "kl_weight": (1.0, "weight of the KL term of Eq. (Rec) (BCQ: 0.5; the paper and B2PD: 1.0)"),
+    "cvae_q_z": ("encoder", "z of Eq. (cvae_q): the encoder's sample of the batch action (B2PD) "
+                 "or the clipped prior sample the anchor is decoded from", ("encoder", "prior")),
+    "prior_z_clip": (0.5, "clip c of prior samples z ~ N(0, I) -> [-c, c] (anchor, and H_Q with "
+                     "cvae_q_z=prior); BCQ: 0.5; inf: no clip; > 0"),
 }
 
 HYPERPARAMS = {
@@ -111,12 +116,24 @@ class EBP(TD3):
         eps = self.randn(obs.shape[1], self.cvae.latent_dim)
         recon, mean, std, _ = self.cvae(obs, act, eps)
         rec = recon_loss(recon, act)                                   # Eq. Rec, first term
-        kl = kl_loss(mean, std)                                        # Eq. Rec, KL term
-        h_q = -per_member_mean(self.mean_q(self.critic, obs, recon))   # Eq. cvae_q
-        return rec, kl, h_q
+        kl_dims = mech.kl_per_dim(mean, std)                           # [N, latent]
+        kl = kl_dims.mean(dim=1)                                       # Eq. Rec, KL term
+        if self.hp["cvae_q_z"] == "prior" and self.hp["alpha"] != 0:
+            # the other reading: H_Q scores the decoder's sampling path, the anchor's own
+            scored = self.cvae.decode(obs, self.prior_z(obs.shape[1]))
+        else:
+            scored = recon
+        h_q = -per_member_mean(self.mean_q(self.critic, obs, scored))  # Eq. cvae_q
+        return rec, kl, h_q, kl_dims
+
+    def prior_z(self, count):
+        """z ~ N(0, I) clipped to [-c, c], c = prior_z_clip (BCQ's decode without an encoder):
+        [N, count, latent]; prior_z_clip=inf leaves it unclipped."""
+        clip = self.hp["prior_z_clip"]
+        return self.randn(count, self.cvae.latent_dim).clamp(-clip, clip)
 
     def cvae_step(self, batch):
-        rec, kl, h_q = self.cvae_losses(batch)
+        rec, kl, h_q, kl_dims = self.cvae_losses(batch)
         loss = rec + self.hp["kl_weight"] * kl + self.hp["alpha"] * h_q  # Eq. CVAE
         params = list(self.cvae.parameters())
         # Gradients w.r.t. the CVAE only: the critics' parameters and .grad are not touched.
@@ -125,7 +142,7 @@ class EBP(TD3):
             p.grad = grad
         self.cvae_opt.step()
         return {"cvae_loss": loss.detach(), "cvae_recon": rec.detach(), "cvae_kl": kl.detach(),
-                "cvae_q": h_q.detach()}
+                "cvae_q": h_q.detach(), **mech.kl_summary(kl_dims.detach())}
 
     def after_critic_step(self, batch, step):
         return self.cvae_step(batch)
@@ -134,23 +151,24 @@ class EBP(TD3):
     @torch.no_grad()
     def expert_anchor(self, obs, policy_action):
         """Eq. (optimal_a) in one batched pass: each state repeated H times, decoded with
-        z ~ N(0, I) clipped to [-0.5, 0.5], scored by min_n Q'_n (target critics); the actor's own
-        action pi(s) rides along in the same critic pass for the q_actor diagnostic.
+        z ~ N(0, I) clipped to [-0.5, 0.5] (prior_z_clip), scored by min_n Q'_n (target critics);
+        the actor's own action pi(s) rides along in the same critic pass for the q_actor
+        diagnostic.
 
-        Returns the anchor [N, B, A] and the target-Q values of the support set [N, B, H] and
-        of pi(s) [N, B]."""
+        Returns the anchor [N, B, A], the support set [N, B, H, A] and the target-Q values of the
+        support set [N, B, H] and of pi(s) [N, B]."""
         n, b, _ = obs.shape
         h = self.hp["H"]
-        z = self.randn(b * h, self.cvae.latent_dim).clamp(-SAMPLE_Z_CLIP, SAMPLE_Z_CLIP)
+        z = self.prior_z(b * h)
         obs_rep = obs.repeat_interleave(h, dim=1)                      # [N, B*H, obs], b-major
         support = self.cvae.decode(obs_rep, z)                         # [N, B*H, A]
         q = self.min_q(self.critic_target, torch.cat([obs_rep, obs], dim=1),
                        torch.cat([support, policy_action.detach()], dim=1))[..., 0]
         q_support, q_actor = q[:, :b * h].reshape(n, b, h), q[:, b * h:]
         best = q_support.argmax(dim=2)                                 # [N, B]
-        anchor = support.reshape(n, b, h, -1).gather(
-            2, best[..., None, None].expand(n, b, 1, self.act_dim))[:, :, 0]
-        return anchor, q_support, q_actor
+        support = support.reshape(n, b, h, -1)
+        anchor = support.gather(2, best[..., None, None].expand(n, b, 1, self.act_dim))[:, :, 0]
+        return anchor, support, q_support, q_actor
 
     # ---- 4. the actor ----------------------------------------------------------------------
     def sup_loss(self, pi, anchor):
@@ -170,7 +188,7 @@ class EBP(TD3):
     def actor_step(self, batch, step):
         obs = batch["obs"]
         pi = self.actor(obs)
-        anchor, q_support, q_actor = self.expert_anchor(obs, pi)
+        anchor, support, q_support, q_actor = self.expert_anchor(obs, pi)
         j_q = -per_member_mean(self.mean_q(self.critic, obs, pi))       # Eq. pi
         j_sup = self.sup_loss(pi, anchor)                               # Eq. epg
         params = list(self.actor.parameters())
@@ -194,7 +212,16 @@ class EBP(TD3):
                 "mu": torch.full((self.members,), mu, device=self.device),
                 "q_cvae_max": q_support.max(dim=2).values.mean(dim=1),
                 "q_cvae_mean": q_support.mean(dim=(1, 2)),
-                "q_actor": q_actor.mean(dim=1)}
+                "q_actor": q_actor.mean(dim=1), **self.mechanism(support, q_support, q_actor,
+                                                                 anchor, pi.detach())}
+
+    @staticmethod
+    def mechanism(support, q_support, q_actor, anchor, pi):
+        """The support-set diagnostics of docs/ebp.md, from the anchor pass's own tensors."""
+        action_std, q_std = mech.support_spread(support, q_support)
+        return {"support_action_std": action_std, "support_q_std": q_std,
+                "anchor_beats_actor": mech.anchor_beats_actor(q_support, q_actor),
+                "anchor_actor_dist": mech.anchor_actor_distance(anchor, pi)}
 
 
 class EBPDDPG(EBP):

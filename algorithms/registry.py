@@ -86,7 +86,8 @@ def resolve(algo: str, overrides: dict) -> dict:
     for key in ("steps", "start_steps", "buffer_size"):
         if hp.get(key, 0) < 0:
             raise ConfigError(f"bad value {hp[key]} for '{key}': must be >= 0")
-    for key in ("eval_every", "eval_episodes", "diag_every", "batch_size", "action_repeat"):
-        if hp.get(key, 1) <= 0:
+    for key in ("eval_every", "eval_episodes", "diag_every", "batch_size", "action_repeat", "H",
+                "prior_z_clip"):
+        if not hp.get(key, 1) > 0:
             raise ConfigError(f"bad value {hp[key]} for '{key}': must be > 0")
     return hp

@@ -94,7 +94,7 @@ def test_actor_step_g_and_update_match_a_hand_computation():
     obs = batch["obs"]
     actor = copy.deepcopy(agent.actor)
     pi = actor(obs)
-    anchor, _, _ = agent.expert_anchor(obs, pi)
+    anchor, _, _, _ = agent.expert_anchor(obs, pi)
     q1, q2 = agent.critic(obs, pi)
     j_q = -(0.5 * (q1 + q2)).mean()
     j_sup = ((pi - anchor) ** 2).mean()
@@ -147,7 +147,7 @@ def test_anchor_is_argmax_of_min_target_q():
     agent.critic_target = lambda s, a: [a, 0.8 - a]
     agent.randn = lambda *shape: torch.full((1, *shape), 3.0)  # z is clipped to 0.5
     pi = torch.tensor([[[0.3], [-0.1]]])
-    anchor, q_support, q_actor = agent.expert_anchor(obs, pi)
+    anchor, _, q_support, q_actor = agent.expert_anchor(obs, pi)
     assert torch.allclose(anchor, torch.tensor([[[0.5], [0.2]]]))
     assert torch.allclose(q_support, torch.tensor([[[0.1, 0.3, -0.1], [-0.8, 0.2, 0.1]]]))
     assert torch.allclose(q_actor, torch.tensor([[0.3, -0.1]]))  # min(0.3, 0.5), min(-0.1, 0.9)
@@ -159,7 +159,7 @@ def test_anchor_batched_pass_matches_a_loop_over_samples():
     agent = ebp_agent("ebp", seeds=(0, 1), obs_dim=3, act_dim=2, H=4)
     obs = torch.randn(2, 5, 3)
     pi = agent.actor(obs)
-    anchor, q_support, _ = agent.expert_anchor(obs, pi)
+    anchor, _, q_support, _ = agent.expert_anchor(obs, pi)
     z = agent.randn(5 * 4, agent.cvae.latent_dim).clamp(-0.5, 0.5).reshape(2, 5, 4, -1)
     with torch.no_grad():
         for b in range(5):
@@ -271,7 +271,7 @@ def test_ebp_ddpg_uses_one_critic():
     agent = ebp_agent("ebp_ddpg")
     assert len(agent.critic.heads) == 1
     batch = random_batch(1, 8, agent.obs_dim, agent.act_dim)
-    rec, kl, h_q = agent.cvae_losses(batch)
+    rec, kl, h_q, _ = agent.cvae_losses(batch)
     eps = agent.randn(8, agent.cvae.latent_dim)
     recon, _, _, _ = agent.cvae(batch["obs"], batch["act"], eps)
     torch.testing.assert_close(h_q, -agent.critic(batch["obs"], recon)[0].mean().reshape(1))
