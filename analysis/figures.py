@@ -8,6 +8,7 @@ raises: an empty panel says what it lacks.
   MSE vs KL) on HalfCheetah and Ant;
 - `toy_value_profile`: Fig. toy_results (Q(s, pi(s)) over S with the true reward);
 - `q_value_evolution`: Fig. results_process (q_cvae_max, q_cvae_mean, q_actor vs step);
+- `mechanism_figure`: EBP's mechanism diagnostics (support spread, anchor vs actor, latent KL);
 - `probability_of_improvement_figure`, `aggregate_metrics_figure`,
   `performance_profile_figure`: the rliable analysis (Fig. three_envs) per suite.
 
@@ -364,6 +365,87 @@ def q_value_evolution(diagnostics: pd.DataFrame, out_prefix, tasks=ABLATION_TASK
             else pd.DataFrame(columns=["step", "mean", "std", "n_seeds", "task", "column"]))
     return _finish(fig, out_prefix, data[["task", "column", "step", "mean", "std", "n_seeds"]],
                    notes, title)
+
+
+# Panels of the mechanism figure (docs/ebp.md, "Mechanism diagnostics"): diagnostics.csv
+# columns, or a derived one ("q_gap" = q_cvae_max - q_actor), with the panel's y label.
+MECHANISM_PANELS = (
+    ("q_gap", "Q-CVAE max - actor Q (target)"),
+    ("anchor_beats_actor", "fraction of states: anchor Q > actor Q"),
+    ("anchor_actor_dist", "||anchor - pi(s)||"),
+    ("support_action_std", "support-set action std"),
+    ("support_q_std", "support-set target-Q std"),
+    ("cvae_kl", "KL per latent dim (mean)"),
+    ("kl_dim_max", "KL of the most-used latent dim"),
+    ("kl_active_dims", "active latent dims (KL > 0.01)"),
+)
+ZERO_LINE_PANELS = {"q_gap"}
+HALF_LINE_PANELS = {"anchor_beats_actor"}
+
+
+def mechanism_figure(diagnostics: pd.DataFrame, out_prefix, tasks, variants,
+                     labels: dict | None = None, smooth_window: int = 1, ddof: int = STD_DDOF,
+                     title: str | None = None) -> list[str]:
+    """EBP's mechanism diagnostics vs step: one row per diagnostic (MECHANISM_PANELS), one
+    column per task, one curve per variant (mean over seeds, band +-0.5 std). The first row is
+    the paper's claim in one number: above the zero line the anchor beats the actor."""
+    notes = []
+    frame = diagnostics if "variant" in diagnostics else diagnostics.assign(variant="")
+    frame = _dedupe(frame[frame["variant"].isin(variants)], ["task", "variant", "seed", "step"],
+                    notes)
+    if {"q_cvae_max", "q_actor"} <= set(frame.columns):
+        frame = frame.assign(q_gap=frame["q_cvae_max"] - frame["q_actor"])
+    tasks, variants = list(tasks), list(variants)
+    colors = _colors(variants)
+    ncols = max(len(tasks), 1)
+    fig, grid = plt.subplots(len(MECHANISM_PANELS), ncols, squeeze=False,
+                             figsize=(4.0 * ncols, 2.3 * len(MECHANISM_PANELS)))
+    rows = []
+    for j, task in enumerate(tasks or [""]):
+        runs = frame[frame["task"] == task]
+        for i, (column, ylabel) in enumerate(MECHANISM_PANELS):
+            ax = grid[i][j]
+            if runs.empty or column not in runs.columns or runs[column].isna().all():
+                _empty_panel(ax, task if i == 0 else "", f"missing: {column}")
+                notes.append(f"{task or 'no tasks'}: no {column}")
+                continue
+            for variant in variants:
+                stats = curve_stats(runs[runs["variant"] == variant], column, smooth_window, ddof)
+                if stats.empty:
+                    continue
+                x, m, sd = stats["step"], stats["mean"], stats["std"]
+                ax.plot(x, m, color=colors[variant], lw=1.2, label=display_name(variant, labels))
+                ax.fill_between(x, m - BAND * sd, m + BAND * sd, color=colors[variant],
+                                alpha=0.2, lw=0)
+                rows.append(stats.assign(task=task, variant=variant, column=column))
+            if column in ZERO_LINE_PANELS:
+                ax.axhline(0.0, color="black", lw=0.8, ls="--")
+            if column in HALF_LINE_PANELS:
+                ax.axhline(0.5, color="black", lw=0.8, ls=":")
+            if i == 0:
+                ax.set_title(task, fontsize=10)
+            ax.set_ylabel(ylabel, fontsize=7)
+            ax.tick_params(labelsize=7)
+            _steps_axis(ax)
+            ax.grid(alpha=0.3)
+    for ax in grid[-1]:
+        ax.set_xlabel("environment steps", fontsize=8)
+    handles = {}
+    for ax in grid.flat:
+        for h, lab in zip(*ax.get_legend_handles_labels()):
+            handles.setdefault(lab, h)
+    if handles:
+        fig.legend(list(handles.values()), list(handles.keys()), loc="lower center",
+                   ncol=min(len(handles), 4), fontsize=8, frameon=False)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout(rect=(0, 0.03 + 0.01 * math.ceil(len(handles) / 4), 1, 1))
+    data = (pd.concat(rows, ignore_index=True) if rows else
+            pd.DataFrame(columns=["step", "mean", "std", "n_seeds", "task", "variant", "column"]))
+    write_csv(f"{out_prefix}.csv",
+              data[["task", "variant", "column", "step", "mean", "std", "n_seeds"]])
+    save_figure(fig, out_prefix)
+    return notes
 
 
 # ---------------------------------------------------------------------------------- rliable

@@ -138,7 +138,7 @@ experiments:
     tasks: [HalfCheetah-v5]
     seeds: *seeds
     budget: *budget
-    figures: [q_values]
+    figures: [q_values, mechanism]
   cost:
     description: runtime and memory on HalfCheetah, 10k steps
     variants: [ddpg, td3, sac, bac, alh, nnpg, ebp_ddpg, ebp]

@@ -43,7 +43,7 @@ experiments:
     tasks: [HalfCheetah-v5, Ant-v5]
     seeds: [0, 1, 2]
     budget: {steps: 50000, eval_every: 5000}
-    figures: [q_values, learning_curves]
+    figures: [q_values, mechanism, learning_curves]
     q_variant: ebp
   screening:
     description: "SCREENING (start_steps 1000, 20k steps): the open readings of the Q-CVAE"
@@ -51,4 +51,4 @@ experiments:
     tasks: [HalfCheetah-v5]
     seeds: [0, 1]
     budget: {steps: 20000, eval_every: 5000, start_steps: 1000}
-    figures: [learning_curves]
+    figures: [mechanism, learning_curves]

@@ -145,7 +145,7 @@ experiments:
     tasks: [HalfCheetah-v5, Ant-v5]
     seeds: *seeds
     budget: *budget
-    figures: [q_values]
+    figures: [q_values, mechanism]
   cost:
     description: runtime and memory on HalfCheetah (Table tab:consumer_time)
     variants: [ddpg, td3, sac, bac, alh, nnpg, ebp_ddpg, ebp]

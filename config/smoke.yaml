@@ -141,7 +141,7 @@ experiments:
     tasks: [HalfCheetah-v5]
     seeds: [0, 1]
     budget: *budget
-    figures: [q_values]
+    figures: [q_values, mechanism]
   cost:
     description: runtime and memory on HalfCheetah (smoke)
     variants: [ddpg, td3, sac, bac, alh, nnpg, ebp_ddpg, ebp]

@@ -168,6 +168,24 @@ rule figure_q_values:
         "../scripts/figure_experiment.py"
 
 
+rule figure_mechanism:
+    input:
+        diagnostics=f"{RESULTS}/tidy/{{experiment}}_diagnostics.csv",
+    output:
+        multiext(f"{RESULTS}/figures/{{experiment}}_mechanism", ".pdf", ".png", ".csv"),
+    params:
+        prefix=output_prefix,
+        kind="mechanism",
+        ebp_variants=[v for v, s in PLAN.variants.items() if s["algo"] in ("ebp", "ebp_ddpg")],
+        **FIGURE_PARAMS,
+    log:
+        f"{RESULTS}/logs/figures/{{experiment}}_mechanism.log",
+    conda:
+        ENV
+    script:
+        "../scripts/figure_experiment.py"
+
+
 rule figure_probability_of_improvement:
     input:
         tidy=pooled_tidy("probability_of_improvement"),

@@ -47,6 +47,7 @@ FIGURE_KINDS = {
     "ablation": "ablation curves on the experiment's tasks, one row",
     "toy_profile": "ToyEnv state value Q(s, pi(s)) over S (needs ToyEnv)",
     "q_values": "EBP's Q values of Q-CVAE samples and of the actor vs step",
+    "mechanism": "EBP's mechanism diagnostics (support spread, anchor vs actor, latent KL)",
 }
 POOLED_FIGURE_KINDS = {
     "probability_of_improvement": "rliable P(target > baseline), one panel per suite",
@@ -253,6 +254,9 @@ class Plan:
             for key in ("paper_results", "runtime_paper"):
                 if spec.get(key) and not Path(repo_path(spec[key])).is_file():
                     config_error(f"{where}: {key} file '{spec[key]}' does not exist")
+            if "mechanism" in figures and not any(
+                    self.variants[v]["algo"] in ("ebp", "ebp_ddpg") for v in spec["variants"]):
+                config_error(f"{where}: figure 'mechanism' needs an ebp or ebp_ddpg variant")
             if "toy_profile" in figures and TOY not in spec["tasks"]:
                 config_error(f"{where}: figure 'toy_profile' needs the task {TOY}")
             q_variant = spec.get("q_variant")

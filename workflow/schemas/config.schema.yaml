@@ -188,7 +188,7 @@ properties:
           default: []
         figures:
           description: >
-            kinds: learning_curves, ablation, toy_profile, q_values (per experiment);
+            kinds: learning_curves, ablation, toy_profile, q_values, mechanism (per experiment);
             probability_of_improvement, aggregate_metrics, performance_profiles (pooled over
             every experiment that lists them)
           type: array

@@ -1,4 +1,5 @@
-"""rules figure_learning_curves / figure_ablation / figure_toy_profile / figure_q_values: one
+"""rules figure_learning_curves / figure_ablation / figure_toy_profile / figure_q_values /
+figure_mechanism: one
 figure of one experiment (analysis.figures), pdf + png + the csv of the numbers drawn."""
 import sys
 
@@ -33,6 +34,11 @@ elif p.kind == "q_values":
                                       tasks=[t for t in tasks if t != "ToyEnv"],
                                       variant=p.q_variant, smooth_window=p.smooth_window,
                                       title=title)
+elif p.kind == "mechanism":
+    ebps = [v for v in variants if v in p.ebp_variants]
+    notes = figures.mechanism_figure(pd.read_csv(inp.diagnostics), p.prefix,
+                                     tasks=[t for t in tasks if t != "ToyEnv"], variants=ebps,
+                                     labels=labels, smooth_window=p.smooth_window, title=title)
 else:
     raise ValueError(f"unknown figure kind {p.kind!r}")
 report_notes(log, notes, p.kind)

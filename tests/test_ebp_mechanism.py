@@ -1,0 +1,156 @@
+"""EBP's mechanism diagnostics on hand-built support sets, the two readings of the Q-CVAE
+(cvae_q_z, prior_z_clip) against hand computations, and the mechanism figure."""
+import copy
+
+import pandas as pd
+import pytest
+import torch
+
+from algorithms import ebp_diagnostics as mech
+from algorithms import registry
+from analysis import figures
+from tests.helpers import random_batch
+from tests.test_ebp import ebp_agent
+
+
+# ---- the diagnostics on hand-built cases -----------------------------------------------------
+def test_identical_samples_have_zero_spread():
+    sample = torch.tensor([0.3, -0.2])
+    support = sample.expand(1, 4, 10, 2).clone()            # N=1, B=4, H=10 identical actions
+    q = torch.full((1, 4, 10), 1.7)
+    action_std, q_std = mech.support_spread(support, q)
+    assert torch.equal(action_std, torch.zeros(1)) and torch.equal(q_std, torch.zeros(1))
+
+
+def test_spread_is_the_population_std_averaged_over_dims_and_states():
+    # state 0: actions {0, 2} in dim 0 (std 1), {1, 1} in dim 1 (std 0); state 1: all 0
+    support = torch.tensor([[[[0.0, 1.0], [2.0, 1.0]], [[0.0, 0.0], [0.0, 0.0]]]])
+    q = torch.tensor([[[1.0, 3.0], [5.0, 5.0]]])           # stds 1 and 0
+    action_std, q_std = mech.support_spread(support, q)
+    assert torch.allclose(action_std, torch.tensor([0.25]))  # (1 + 0 + 0 + 0) / 4
+    assert torch.allclose(q_std, torch.tensor([0.5]))
+
+
+def test_anchor_beats_actor_is_the_known_fraction():
+    # 4 states; best support Q 2, 0, 5, 1 against actor 1, 0 (a tie: not above), 6, 0.5
+    q_support = torch.tensor([[[2.0, -1.0], [0.0, -3.0], [5.0, 4.0], [1.0, 0.0]]])
+    q_actor = torch.tensor([[1.0, 0.0, 6.0, 0.5]])
+    assert torch.allclose(mech.anchor_beats_actor(q_support, q_actor), torch.tensor([0.5]))
+    # two members, the second loses everywhere
+    two = mech.anchor_beats_actor(torch.cat([q_support, q_support - 10]), q_actor.repeat(2, 1))
+    assert torch.allclose(two, torch.tensor([0.5, 0.0]))
+
+
+def test_anchor_actor_distance_is_euclidean():
+    anchor = torch.tensor([[[3.0, 4.0], [0.0, 0.0]]])
+    pi = torch.zeros(1, 2, 2)
+    assert torch.allclose(mech.anchor_actor_distance(anchor, pi), torch.tensor([2.5]))
+
+
+def test_collapsed_latent_counts_no_active_dims():
+    mean, std = torch.zeros(1, 8, 4), torch.ones(1, 8, 4)  # the posterior is the prior
+    summary = mech.kl_summary(mech.kl_per_dim(mean, std))
+    assert summary["kl_active_dims"].item() == 0
+    assert summary["kl_dim_max"].item() == pytest.approx(0.0, abs=1e-7)
+
+
+def test_kl_per_dim_summary_hand_computed():
+    # dim d: mean m_d, std 1 -> KL = m_d^2 / 2: dims 0, 0.1, 1, 2 -> 0, 0.005, 0.5, 2
+    means = torch.tensor([0.0, 0.1, 1.0, 2.0])
+    kl_dims = mech.kl_per_dim(means.expand(1, 5, 4), torch.ones(1, 5, 4))
+    torch.testing.assert_close(kl_dims, torch.tensor([[0.0, 0.005, 0.5, 2.0]]))
+    summary = mech.kl_summary(kl_dims)
+    assert summary["kl_active_dims"].item() == 2            # 0.5 and 2 are above 0.01 nats
+    assert summary["kl_dim_min"].item() == pytest.approx(0.0, abs=1e-7)
+    assert summary["kl_dim_median"].item() == pytest.approx((0.005 + 0.5) / 2)
+    assert summary["kl_dim_max"].item() == pytest.approx(2.0)
+
+
+def test_update_reports_the_mechanism_columns_consistently():
+    agent = ebp_agent(act_dim=2)
+    diag = agent.update(random_batch(1, 16, agent.obs_dim, 2), step=1)
+    for key in ("support_action_std", "support_q_std", "anchor_beats_actor", "anchor_actor_dist",
+                "kl_active_dims", "kl_dim_min", "kl_dim_median", "kl_dim_max"):
+        assert diag[key].shape == (1,) and torch.isfinite(diag[key]).all(), key
+    assert 0 <= diag["anchor_beats_actor"].item() <= 1
+    assert 0 <= diag["kl_active_dims"].item() <= agent.cvae.latent_dim
+    # the per-dim KLs average to Eq. (Rec)'s KL term
+    assert diag["kl_dim_min"] <= diag["cvae_kl"] <= diag["kl_dim_max"]
+
+
+# ---- the readings: each switch changes exactly what it says ----------------------------------
+def test_prior_z_clip_bounds_the_anchor_samples():
+    for clip, bound in ((0.5, 0.5), (2.0, 2.0), (float("inf"), None)):
+        agent = ebp_agent(prior_z_clip=clip)
+        agent.randn = lambda *shape: torch.full((1, *shape), 3.0)  # every draw is 3
+        z = agent.prior_z(7)
+        assert z.shape == (1, 7, agent.cvae.latent_dim)
+        assert torch.all(z == (3.0 if bound is None else bound))
+
+
+@pytest.mark.parametrize("alpha", [0.11, 0.0])
+def test_cvae_q_z_prior_scores_the_decoded_prior_sample(alpha):
+    agent = ebp_agent(cvae_q_z="prior", alpha=alpha)
+    batch = random_batch(1, 8, agent.obs_dim, agent.act_dim, seed=2)
+    obs, act = batch["obs"], batch["act"]
+    cvae = copy.deepcopy(agent.cvae)
+    latent = cvae.latent_dim
+    eps = agent.randn(8, latent)                     # the seeded noise gives every draw this value
+    mean, std = cvae.encode(obs, act)
+    recon = cvae.decode(obs, mean + std * eps)
+    loss = ((recon - act) ** 2).mean() + (-0.5 * (1 + torch.log(std ** 2) - mean ** 2 - std ** 2)).mean()
+    if alpha:
+        decoded = cvae.decode(obs, eps.clamp(-0.5, 0.5))   # the anchor's path, not recon
+        q1, q2 = agent.critic(obs, decoded)
+        loss = loss + alpha * (-0.5 * (q1 + q2)).mean()
+    opt = torch.optim.Adam(cvae.parameters(), lr=3e-4)
+    opt.zero_grad()
+    loss.backward()
+    opt.step()
+    diag = agent.cvae_step(batch)
+    if alpha:
+        torch.testing.assert_close(diag["cvae_q"], (-0.5 * (q1 + q2)).mean().detach().reshape(1))
+    for mine, theirs in zip(agent.cvae.parameters(), cvae.parameters()):
+        torch.testing.assert_close(mine, theirs, atol=1e-6, rtol=1e-5)
+
+
+def test_encoder_and_prior_readings_differ_only_in_the_q_term():
+    a, b = ebp_agent(), ebp_agent(cvae_q_z="prior")
+    batch = random_batch(1, 8, a.obs_dim, a.act_dim, seed=3)
+    ra, ka, qa, _ = a.cvae_losses(batch)
+    rb, kb, qb, _ = b.cvae_losses(batch)
+    assert torch.equal(ra, rb) and torch.equal(ka, kb) and not torch.equal(qa, qb)
+
+
+def test_switch_values_are_checked():
+    hp = registry.resolve("ebp", {"cvae_q_z": "prior", "prior_z_clip": "inf"})
+    assert hp["cvae_q_z"] == "prior" and hp["prior_z_clip"] == float("inf")
+    with pytest.raises(registry.ConfigError, match="cvae_q_z"):
+        registry.resolve("ebp", {"cvae_q_z": "posterior"})
+    for bad in ("0", "-1"):
+        with pytest.raises(registry.ConfigError, match="prior_z_clip"):
+            registry.resolve("ebp", {"prior_z_clip": bad})
+    with pytest.raises(registry.ConfigError, match="'H'"):
+        registry.resolve("ebp", {"H": "0"})
+
+
+# ---- the figure ------------------------------------------------------------------------------
+def test_mechanism_figure_draws_every_panel_and_reports_missing(tmp_path):
+    rows = []
+    for variant, gap in (("ebp", -0.3), ("ebp-klw0.1", 0.2)):
+        for seed in (0, 1):
+            for step in (1000, 2000, 3000):
+                rows.append({"task": "HalfCheetah-v5", "variant": variant, "seed": seed,
+                             "step": step, "q_cvae_max": 1.0 + gap, "q_actor": 1.0,
+                             "anchor_beats_actor": 0.4, "anchor_actor_dist": 0.2,
+                             "support_action_std": 0.01, "support_q_std": 0.001,
+                             "cvae_kl": 0.0, "kl_dim_max": 0.0, "kl_active_dims": 0})
+    diagnostics = pd.DataFrame(rows)
+    notes = figures.mechanism_figure(diagnostics, tmp_path / "m", ["HalfCheetah-v5", "Ant-v5"],
+                                     ["ebp", "ebp-klw0.1"])
+    assert (tmp_path / "m.png").stat().st_size > 0 and (tmp_path / "m.pdf").exists()
+    data = pd.read_csv(tmp_path / "m.csv")
+    gap = data[data["column"] == "q_gap"].groupby("variant")["mean"].first()
+    assert gap["ebp"] == pytest.approx(-0.3) and gap["ebp-klw0.1"] == pytest.approx(0.2)
+    assert set(data["column"]) == {c for c, _ in figures.MECHANISM_PANELS}
+    assert any("Ant-v5" in n for n in notes)                 # the task without runs is named
