@@ -240,13 +240,27 @@ def evaluate(agent, eval_envs, seeds, episodes, should_stop=None) -> np.ndarray:
 
 
 def write_value_profile(agent, outputs, device, points=1001):
-    """The learned state value Q(s, pi(s)) on a grid over ToyEnv's S (the paper's Fig. toy)."""
+    """The learned state value Q(s, pi(s)) on a grid over ToyEnv's S (the paper's Fig. toy),
+    and beside it the true value V_pi(s) of the learned deterministic policy, rolled out from
+    every grid state (envs.toy_policy_value), so the value error needs no second run."""
     grid = np.linspace(*envs.TOY_STATE_RANGE, points, dtype=np.float32)
     obs = torch.as_tensor(grid, device=device).reshape(1, points, 1).expand(agent.members, -1, -1)
     values = agent.state_value(obs.contiguous()).cpu().numpy()
-    for output, member_values in zip(outputs, values):
-        write_csv_atomic(output.folder / "value_profile.csv", ["s", "value"],
-                         [[f"{s:.6g}", f"{v:.6g}"] for s, v in zip(grid, member_values)])
+
+    @torch.no_grad()
+    def policy(states):  # [N, P] float64 -> [N, P]
+        x = torch.as_tensor(states, dtype=torch.float32, device=device)[..., None]
+        return agent.policy(x)[..., 0].double().cpu().numpy()
+
+    start = np.broadcast_to(grid.astype(np.float64), (agent.members, points))
+    if agent.new_context(agent.members) is None:
+        true_values = envs.toy_policy_value(policy, start, gamma=agent.hp["gamma"])
+    else:  # a policy with a rollout memory (ALH) is not a function of s alone: not rolled out
+        true_values = np.full_like(start, np.nan)
+    for output, member_values, member_true in zip(outputs, values, true_values):
+        write_csv_atomic(output.folder / "value_profile.csv", ["s", "value", "true_value"],
+                         [[f"{s:.6g}", f"{v:.6g}", f"{t:.6g}"]
+                          for s, v, t in zip(grid, member_values, member_true)])
 
 
 def versions() -> dict:

@@ -8,7 +8,8 @@ import gymnasium as gym
 
 from .dmc import DMC_EPISODE_STEPS, DMC_TASKS, DMCEnv
 from .gym_tasks import GYM_TASKS, PAPER_IDS, PYBULLET_TASKS, make_gym, make_pybullet
-from .toy import TOY_EPISODE_STEPS, TOY_STATE_RANGE, ToyEnv, toy_reward, toy_value
+from .toy import (TOY_EPISODE_STEPS, TOY_STATE_RANGE, ToyEnv, toy_policy_value, toy_reward,
+                  toy_transition, toy_value)
 from .wrappers import ActionRepeat, Canonical, RewardNoise, SeedOnFirstReset
 
 SUITES = {"gym": GYM_TASKS, "pybullet": PYBULLET_TASKS, "dmc": DMC_TASKS, "toy": ["ToyEnv"]}
@@ -17,6 +18,7 @@ _GYM_LIMITS = {"BipedalWalker-v3": 1600}  # all other Gymnasium and PyBullet tas
 
 __all__ = [
     "make", "TASKS", "SUITES", "PAPER_IDS", "suite_of", "max_episode_steps", "toy_reward", "toy_value",
+    "toy_policy_value", "toy_transition",
     "TOY_STATE_RANGE", "ToyEnv", "DMCEnv", "RewardNoise", "ActionRepeat",
 ]
 

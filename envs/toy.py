@@ -30,6 +30,31 @@ def toy_reward(next_state):
     return total
 
 
+def toy_transition(state, action):
+    """T(s, a) = s + a with a clipped to A and the result to S; vectorised (float64)."""
+    a = np.clip(np.asarray(action, dtype=np.float64), *TOY_ACTION_RANGE)
+    return np.clip(np.asarray(state, dtype=np.float64) + a, *TOY_STATE_RANGE)
+
+
+# Rollout horizon of toy_policy_value: the neglected tail is below gamma^T * max|R| / (1 - gamma)
+# = 0.99^1000 * 0.03 * 100 ~ 1e-4, far below the value estimates' errors.
+TOY_ROLLOUT_STEPS = 1000
+
+
+def toy_policy_value(policy, states, gamma: float = 0.99, steps: int = TOY_ROLLOUT_STEPS):
+    """The true discounted value V_pi(s) of a deterministic policy from each state: one rollout
+    per state (ToyEnv is deterministic, so one rollout is the Monte-Carlo estimate), over
+    `steps` steps with no time limit (training bootstraps through truncations, so this is what
+    Q(s, pi(s)) estimates). policy: states [..., P] float64 -> actions of the same shape."""
+    x = np.asarray(states, dtype=np.float64)
+    value, discount = np.zeros_like(x), 1.0
+    for _ in range(steps):
+        x = toy_transition(x, policy(x))
+        value += discount * toy_reward(x)
+        discount *= gamma
+    return value
+
+
 def toy_value(states, gamma: float = 0.99):
     """Discounted value of the optimal policy, always a = +6 (checked by value iteration on a
     0.5 grid, see docs/envs.md), from each state, over an infinite horizon (training bootstraps
@@ -65,6 +90,5 @@ class ToyEnv(gym.Env):
         return self._obs(), {}
 
     def step(self, action):
-        a = float(np.clip(np.asarray(action, dtype=np.float64).reshape(-1)[0], *TOY_ACTION_RANGE))
-        self._s = float(np.clip(self._s + a, *TOY_STATE_RANGE))
+        self._s = float(toy_transition(self._s, np.asarray(action, dtype=np.float64).reshape(-1)[0]))
         return self._obs(), float(toy_reward(self._s)), False, False, {}

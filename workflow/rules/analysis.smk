@@ -41,6 +41,27 @@ rule table_hyperparameters:
         "../scripts/table_hyperparameters.py"
 
 
+rule table_claims:
+    input:
+        tidy=[f"{RESULTS}/tidy/{e}.csv" for e in PLAN.experiments],
+        diagnostics=[f"{RESULTS}/tidy/{e}_diagnostics.csv" for e in PLAN.experiments],
+        value_profiles=[f"{RESULTS}/tidy/{e}_value_profiles.csv" for e in PLAN.experiments],
+        claims=CLAIMS_FILE,
+        reference=REFERENCE_SCORES,
+    output:
+        multiext(f"{RESULTS}/tables/claims", ".md", ".tex", ".csv"),
+    params:
+        prefix=output_prefix,
+        reps=PLAN.analysis["poi_reps"],
+        seed=PLAN.analysis["seed"],
+    log:
+        f"{RESULTS}/logs/tables/claims.log",
+    conda:
+        ENV
+    script:
+        "../scripts/table_claims.py"
+
+
 rule table_results:
     input:
         tidy=f"{RESULTS}/tidy/{{experiment}}.csv",

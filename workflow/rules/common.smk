@@ -398,6 +398,7 @@ class Plan:
     def table_files(self):
         base = f"{self.root}/tables"
         out = [f"{base}/hyperparameters.{x}" for x in TABLE_EXT]
+        out += [f"{base}/claims.{x}" for x in TABLE_EXT]
         for e, spec in self.experiments.items():
             for kind in spec["tables"]:
                 ext = ["md", "csv"] if kind == "results_vs_paper" else TABLE_EXT
@@ -558,6 +559,21 @@ def experiment_benchmarks(wildcards):
 
 
 REFERENCE_SCORES = repo_path(PLAN.analysis["reference_scores"])
+CLAIMS_FILE = repo_path(PLAN.analysis["claims"])
+
+
+def _check_claims(path):
+    """A malformed claims file stops the workflow in one line, before any job runs."""
+    import envs
+    from analysis.claims import ClaimsError, load_claims
+
+    try:
+        load_claims(path, envs.SUITES)
+    except ClaimsError as err:
+        config_error(str(err))
+
+
+_check_claims(CLAIMS_FILE)
 FIGURE_PARAMS = dict(
     variants=experiment_value("variants"),
     tasks=experiment_value("tasks"),

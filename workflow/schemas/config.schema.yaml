@@ -116,6 +116,10 @@ properties:
         description: min/max score per task for normalised scores (rliable aggregates, profiles)
         type: string
         default: tables/paper/reference_scores.csv
+      claims:
+        description: the paper's claims and their verdict rules (the claims table, docs/claims.md)
+        type: string
+        default: tables/paper/claims.yaml
       hyperparameter_labels:
         $ref: "#/$defs/labels"
         default: {}

@@ -34,7 +34,7 @@ for r in records:
         continue
     profiles.append(frame.assign(experiment=r["experiment"], task=r["task"],
                                  variant=r["variant"], algo=r["algo"], seed=r["seed"]))
-columns = ["experiment", "task", "variant", "algo", "seed", "s", "value"]
+columns = ["experiment", "task", "variant", "algo", "seed", "s", "value", "true_value"]
 values = pd.concat(profiles, ignore_index=True)[columns] if profiles else pd.DataFrame(columns=columns)
 write_csv(out.value_profiles, values)
 write_problems(problems, out.problems)

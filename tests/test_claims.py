@@ -1,0 +1,190 @@
+"""The paper's claims as verdicts (analysis.claims): the statistics on hand-computed cases, the
+verdict logic on synthetic runs with known answers, the claims file's checks, and the paper's
+own average gains recomputed from its transcribed table."""
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+import yaml
+
+import envs
+from analysis import claims as cl
+from analysis.names import GYM_TASKS
+
+REPO = Path(__file__).resolve().parents[1]
+SUITES = {"gym": GYM_TASKS, "toy": ["ToyEnv"]}
+
+
+def tidy_rows(variant, task, returns_by_seed, steps=(5000, 10000), experiment="e", budget=None):
+    """Eval rows: every seed returns its value at every step."""
+    rows = []
+    for seed, value in returns_by_seed.items():
+        for step in steps:
+            rows.append({"experiment": experiment, "suite": "gym", "task": task,
+                         "variant": variant, "algo": variant, "seed": seed, "step": step,
+                         "return": value, "budget": budget or max(steps)})
+    return rows
+
+
+def claim(**item):
+    base = {"id": "c", "words": "w", "where": "x", "tasks": ["A"], "step": 10000,
+            "rule": {"side": "above", "threshold": 0.5},
+            "statistic": "probability_of_improvement", "target": "x", "baseline": "y"}
+    return cl.parse_claims({"schema": 1, "claims": [{**base, **item}]}, SUITES)[0]
+
+
+def verdict(tidy_list, reps=200, **item):
+    inputs = cl.Inputs(pd.DataFrame(tidy_list))
+    return cl.evaluate_claim(claim(**item), cl.Inputs(cl.select_runs(inputs.tidy)), reps=reps)
+
+
+SEEDS = range(5)
+
+
+def test_clear_win_clear_loss_overlap_and_missing():
+    win = tidy_rows("x", "A", {s: 100 + s for s in SEEDS}) + tidy_rows("y", "A", {s: s for s in SEEDS})
+    row = verdict(win)
+    assert row["verdict"] == "supported" and row["value"] == pytest.approx(1.0)
+    loss = tidy_rows("x", "A", {s: s for s in SEEDS}) + tidy_rows("y", "A", {s: 100 + s for s in SEEDS})
+    row = verdict(loss)
+    assert row["verdict"] == "contradicted" and row["value"] == pytest.approx(0.0)
+    overlap = (tidy_rows("x", "A", {s: float(s) for s in SEEDS})
+               + tidy_rows("y", "A", {s: s + 0.5 for s in SEEDS}))
+    row = verdict(overlap)
+    assert row["verdict"] == "inconclusive" and row["ci_low"] < 0.5 < row["ci_high"]
+    row = verdict(tidy_rows("x", "A", {s: 1.0 for s in SEEDS}))
+    assert row["verdict"] == "not run" and "y on A: no runs" in row["detail"]
+
+
+def test_a_run_short_of_the_claims_step_is_not_run():
+    rows = tidy_rows("x", "A", {0: 1.0}) + tidy_rows("y", "A", {0: 0.0})
+    row = verdict(rows, step=200000)
+    assert row["verdict"] == "not run" and "before 200000" in row["detail"]
+    row = verdict(rows, step="final")  # the last common step: 10000
+    assert row["at_step"] == "10K" and row["verdict"] != "not run"
+
+
+def test_average_gain_hand_computed():
+    # task A: 150 / 100 -> +50 %; task B: 90 / 100 -> -10 %; mean +20 %
+    rows = (tidy_rows("x", "A", {s: 150.0 for s in SEEDS}) + tidy_rows("y", "A", {s: 100.0 for s in SEEDS})
+            + tidy_rows("x", "B", {s: 90.0 for s in SEEDS}) + tidy_rows("y", "B", {s: 100.0 for s in SEEDS}))
+    row = verdict(rows, statistic="average_gain", tasks=["A", "B"],
+                  rule={"side": "above", "threshold": 0})
+    assert row["value"] == pytest.approx(20.0) and row["verdict"] == "supported"
+    assert row["ci_low"] == pytest.approx(20.0) and row["ci_high"] == pytest.approx(20.0)
+
+
+def test_the_papers_gains_follow_from_its_own_table():
+    """The gain definition reproduces every number the paper quotes (Sec. Experiments)."""
+    table = pd.read_csv(REPO / "tables/paper/gym_results.csv")
+    quoted = {("ebp", "td3"): (51.2, 19.5, 26.0), ("ebp_ddpg", "ddpg"): (5.6, 16.2, 63.9)}
+    for (x, y), numbers in quoted.items():
+        for step, number in zip((200_000, 1_000_000, 2_000_000), numbers):
+            s = table[table["step"] == step].pivot(index="task", columns="algo", values="mean")
+            gain = cl.average_gain(s[[x]].to_numpy().T, s[[y]].to_numpy().T)[0]
+            assert round(gain, 1) == number
+
+
+def test_every_part_must_hold():
+    rows = (tidy_rows("x", "A", {s: 100.0 + s for s in SEEDS}) + tidy_rows("y", "A", {s: s for s in SEEDS})
+            + tidy_rows("z", "A", {s: 200.0 + s for s in SEEDS}))
+    both = verdict(rows, pairs=[["x", "y"], ["z", "y"]], target=None, baseline=None)
+    assert both["verdict"] == "supported"
+    mixed = verdict(rows, pairs=[["x", "y"], ["x", "z"]], target=None, baseline=None)
+    assert mixed["verdict"] == "contradicted" and mixed["value"] == pytest.approx(0.0)
+
+
+def test_fails_to_learn_against_the_random_score():
+    inputs = cl.Inputs(pd.DataFrame(tidy_rows("n", "A", {s: 10.0 + s for s in SEEDS})
+                                    + tidy_rows("n", "B", {s: 900.0 for s in SEEDS})),
+                       reference={"A": (10.0, 1010.0), "B": (0.0, 1000.0)})
+    item = dict(statistic="normalised_score", variant="n", target=None, baseline=None,
+                rule={"side": "below", "threshold": 0.1}, per_task=True, tasks=["A"])
+    row = cl.evaluate_claim(claim(**item), inputs, reps=200)
+    assert row["verdict"] == "supported" and row["value"] == pytest.approx(0.002)
+    row = cl.evaluate_claim(claim(**{**item, "tasks": ["A", "B"]}), inputs, reps=200)
+    assert row["verdict"] == "contradicted"          # it learns B (0.9), so not "fails on both"
+
+
+def test_diagnostic_gap_uses_the_whole_run():
+    tidy = pd.DataFrame(tidy_rows("e", "A", {s: 1.0 for s in SEEDS}))
+    diag = pd.DataFrame([{"experiment": "e", "task": "A", "variant": "e", "seed": s, "step": st,
+                          "q_cvae_max": 1.0, "q_actor": 1.3 + 0.01 * s}
+                         for s in SEEDS for st in (1000, 2000)])
+    item = dict(statistic="diagnostic_gap", variant="e", target=None, baseline=None,
+                rule={"side": "above", "threshold": 0}, step="final")
+    row = cl.evaluate_claim(claim(**item), cl.Inputs(tidy, diagnostics=diag), reps=200)
+    assert row["verdict"] == "contradicted" and row["value"] == pytest.approx(-0.32)
+
+
+def test_value_error_gap_on_toyenv():
+    tidy = pd.DataFrame(tidy_rows("ebp", "ToyEnv", {s: 1.0 for s in SEEDS})
+                        + tidy_rows("td3", "ToyEnv", {s: 1.0 for s in SEEDS}))
+    profile = pd.DataFrame([{"task": "ToyEnv", "variant": v, "seed": s, "s": x, "value": x + err,
+                             "true_value": x}
+                            for v, err in (("ebp", 0.1), ("td3", -0.5)) for s in SEEDS
+                            for x in (0.0, 1.0)])
+    item = dict(statistic="value_error_gap", target="ebp", baseline="td3", tasks=["ToyEnv"],
+                rule={"side": "above", "threshold": 0}, step="final")
+    row = cl.evaluate_claim(claim(**item), cl.Inputs(tidy, value_profiles=profile), reps=200)
+    assert row["verdict"] == "supported" and row["value"] == pytest.approx(0.4)
+
+
+def test_runs_of_different_budgets_never_mix():
+    rows = (tidy_rows("x", "A", {0: 1.0, 1: 2.0}, steps=(5000, 10000), experiment="short")
+            + tidy_rows("x", "A", {0: 5.0}, steps=(5000, 10000, 20000), experiment="long"))
+    chosen = cl.select_runs(pd.DataFrame(rows))
+    assert set(chosen["experiment"]) == {"long"} and set(chosen["seed"]) == {0}
+
+
+@pytest.mark.parametrize("item, message", [
+    ({"statistic": "median"}, "unknown statistic 'median'"),
+    ({"step": -5}, "'step' must be"),
+    ({"rule": {"side": "left", "threshold": 0}}, "'rule' must be"),
+    ({"tasks": "atari"}, "'tasks' must be a suite"),
+    ({"colour": "red"}, "unknown key(s) colour"),
+    ({"statistic": "normalised_score"}, "needs 'variant'"),
+])
+def test_malformed_claims_are_refused_in_one_line(item, message):
+    with pytest.raises(cl.ClaimsError) as err:
+        claim(**item)
+    assert message in str(err.value) and "\n" not in str(err.value)
+
+
+def test_the_claims_file_parses_and_covers_the_issue():
+    claims = cl.load_claims(REPO / "tables/paper/claims.yaml", envs.SUITES)
+    ids = {c.id for c in claims}
+    for needed in ("gain_ebp_td3_200k", "gain_ebp_td3_1m", "gain_ebp_td3_2m",
+                   "gain_ebp_ddpg_ddpg_200k", "gain_ebp_ddpg_ddpg_1m", "gain_ebp_ddpg_ddpg_2m",
+                   "nnpg_fails", "qcvae_max_above_actor", "alpha_all_above_td3",
+                   "H_all_above_td3", "nopgc_below_pgc", "toy_value_closer"):
+        assert needed in ids, needed
+    paper = pd.read_csv(REPO / "tables/paper/gym_results.csv")
+    for c in claims:
+        if c.statistic == "average_gain":   # the quoted numbers are the table's
+            x, y = c.pairs[0]
+            s = paper[paper["step"] == c.step].pivot(index="task", columns="algo", values="mean")
+            gain = cl.average_gain(s[[x]].to_numpy().T, s[[y]].to_numpy().T)[0]
+            assert round(gain, 1) == c.paper_value, c.id
+
+
+def test_claims_table_files(tmp_path):
+    rows = tidy_rows("x", "A", {s: 100 + s for s in SEEDS}) + tidy_rows("y", "A", {s: s for s in SEEDS})
+    table = cl.evaluate_claims([claim(), claim(id="d", target="x", baseline="q")],
+                               cl.Inputs(pd.DataFrame(rows)), reps=100)
+    cl.write_claims_table(table, tmp_path / "claims")
+    md = (tmp_path / "claims.md").read_text()
+    assert "**supported**" in md and "**not run**" in md and "1 supported" in md
+    assert (tmp_path / "claims.tex").read_text().startswith(r"\begin{tabular}")
+    assert list(pd.read_csv(tmp_path / "claims.csv")["verdict"]) == ["supported", "not run"]
+
+
+def test_toy_policy_value_of_the_optimal_policy():
+    states = np.array([0.0, 500.0, 995.0])
+    value = envs.toy_policy_value(lambda x: np.full_like(x, 6.0), states)
+    # toy_value adds the infinite tail at the boundary; the rollout stops after 1000 steps
+    np.testing.assert_allclose(value, envs.toy_value(states), atol=1e-3)
+    still = envs.toy_policy_value(lambda x: np.zeros_like(x), np.array([2.0]), steps=3)
+    r = envs.toy_reward(2.0)
+    np.testing.assert_allclose(still, r * (1 + 0.99 + 0.99 ** 2))
