@@ -138,6 +138,7 @@ experiments:
     tasks: [HalfCheetah-v5]
     seeds: *seeds
     budget: *budget
+    tables: [mechanism]
     figures: [q_values, mechanism]
   cost:
     description: runtime and memory on HalfCheetah, 10k steps

@@ -145,6 +145,7 @@ experiments:
     tasks: [HalfCheetah-v5, Ant-v5]
     seeds: *seeds
     budget: *budget
+    tables: [mechanism]
     figures: [q_values, mechanism]
   cost:
     description: runtime and memory on HalfCheetah (Table tab:consumer_time)

@@ -141,6 +141,7 @@ experiments:
     tasks: [HalfCheetah-v5]
     seeds: [0, 1]
     budget: *budget
+    tables: [mechanism]
     figures: [q_values, mechanism]
   cost:
     description: runtime and memory on HalfCheetah (smoke)

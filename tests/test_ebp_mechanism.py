@@ -154,3 +154,29 @@ def test_mechanism_figure_draws_every_panel_and_reports_missing(tmp_path):
     assert gap["ebp"] == pytest.approx(-0.3) and gap["ebp-klw0.1"] == pytest.approx(0.2)
     assert set(data["column"]) == {c for c, _ in figures.MECHANISM_PANELS}
     assert any("Ant-v5" in n for n in notes)                 # the task without runs is named
+
+
+# ---- the mechanism table ---------------------------------------------------------------------
+def test_mechanism_table_hand_computed(tmp_path):
+    from analysis.mechanism import mechanism_table
+
+    diag, tidy = [], []
+    for seed, gap in ((0, -0.2), (1, -0.4)):
+        for i, step in enumerate((1000, 2000, 3000, 4000)):
+            # the gap is positive in the first row only: 1 of 4 rows above 0
+            diag.append({"task": "T", "variant": "ebp", "seed": seed, "step": step,
+                         "q_cvae_max": 1.0 + (0.5 if i == 0 else gap), "q_actor": 1.0,
+                         "anchor_beats_actor": 0.1, "kl_active_dims": 4 - i, "cvae_kl": 0.1,
+                         "support_action_std": 0.01})
+        for step, ret in ((0, 0.0), (4000, 100.0 + seed)):
+            tidy.append({"task": "T", "variant": "ebp", "seed": seed, "step": step, "return": ret,
+                         "run_dir": str(tmp_path / f"s{seed}"), "status": "finished"})
+    summary = mechanism_table(pd.DataFrame(diag), pd.DataFrame(tidy), tmp_path / "m", reps=100)
+    row = summary.iloc[0]
+    # seed 0: (0.5 - 0.2 * 3) / 4 = -0.025; seed 1: (0.5 - 1.2) / 4 = -0.175
+    assert row["q_gap"] == pytest.approx(-0.1) and row["rows_gap_above_0"] == pytest.approx(0.25)
+    assert row["q_gap_late"] == pytest.approx(-0.3)          # the last row of each seed
+    assert row["kl_active_dims_late"] == pytest.approx(1.0)
+    assert row["final_return"] == pytest.approx(100.5) and row["seeds"] == 2
+    assert row["q_gap_low"] <= row["q_gap"] <= row["q_gap_high"]
+    assert "-0.1 [" in (tmp_path / "m.md").read_text()

@@ -62,6 +62,25 @@ rule table_claims:
         "../scripts/table_claims.py"
 
 
+rule table_mechanism:
+    input:
+        tidy=f"{RESULTS}/tidy/{{experiment}}.csv",
+        diagnostics=f"{RESULTS}/tidy/{{experiment}}_diagnostics.csv",
+    output:
+        multiext(f"{RESULTS}/tables/{{experiment}}_mechanism", ".md", ".tex", ".csv"),
+    params:
+        prefix=output_prefix,
+        labels=experiment_labels,
+        reps=PLAN.analysis["poi_reps"],
+        seed=PLAN.analysis["seed"],
+    log:
+        f"{RESULTS}/logs/tables/{{experiment}}_mechanism.log",
+    conda:
+        ENV
+    script:
+        "../scripts/table_mechanism.py"
+
+
 rule table_results:
     input:
         tidy=f"{RESULTS}/tidy/{{experiment}}.csv",

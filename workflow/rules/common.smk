@@ -41,6 +41,7 @@ TABLE_KINDS = {
     "results": "mean ± std over seeds at results_steps (Table tab:mojoco_res)",
     "results_vs_paper": "our results beside the paper's (needs paper_results)",
     "runtime": "wall-clock, throughput and memory per variant (Table tab:consumer_time)",
+    "mechanism": "EBP's Q-CVAE vs the actor, latent use, returns and cost (docs/ebp_mechanism.md)",
 }
 FIGURE_KINDS = {
     "learning_curves": "one panel per task, one curve per variant",
@@ -254,9 +255,10 @@ class Plan:
             for key in ("paper_results", "runtime_paper"):
                 if spec.get(key) and not Path(repo_path(spec[key])).is_file():
                     config_error(f"{where}: {key} file '{spec[key]}' does not exist")
-            if "mechanism" in figures and not any(
-                    self.variants[v]["algo"] in ("ebp", "ebp_ddpg") for v in spec["variants"]):
-                config_error(f"{where}: figure 'mechanism' needs an ebp or ebp_ddpg variant")
+            for kind, what in (("mechanism" in figures, "figure"), ("mechanism" in tables, "table")):
+                if kind and not any(self.variants[v]["algo"] in ("ebp", "ebp_ddpg")
+                                    for v in spec["variants"]):
+                    config_error(f"{where}: {what} 'mechanism' needs an ebp or ebp_ddpg variant")
             if "toy_profile" in figures and TOY not in spec["tasks"]:
                 config_error(f"{where}: figure 'toy_profile' needs the task {TOY}")
             q_variant = spec.get("q_variant")

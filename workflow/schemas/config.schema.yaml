@@ -185,7 +185,7 @@ properties:
               type: integer
               minimum: 1
         tables:
-          description: "kinds: results, results_vs_paper, runtime"
+          description: "kinds: results, results_vs_paper, runtime, mechanism"
           type: array
           uniqueItems: true
           items: {type: string}

@@ -1,0 +1,141 @@
+"""EBP's mechanism in one table (table kind `mechanism`, docs/ebp_mechanism.md): per (task,
+variant), does the Q-CVAE's anchor beat the actor, is its latent alive, what does the variant
+return, and what does an update cost. Every number is a mean over seeds with a stratified-
+bootstrap 95% interval over seeds (rliable, seeded) where it says [CI].
+
+Columns (the diagnostics are docs/ebp.md's):
+- q_gap: q_cvae_max - q_actor, each run's mean over all its diagnostics rows, then over seeds;
+- q_gap_late: the same over the run's last quarter of rows;
+- rows_gap_above_0: fraction of a run's diagnostics rows with q_gap > 0 ("consistently");
+- anchor_beats_actor: each run's mean of the per-state fraction;
+- kl_active_dims_late, cvae_kl_late, support_action_std_late: means over the last quarter;
+- final_return: the return at the last evaluation common to the variant's runs;
+- ms_per_update: 1000 / run.json's updates_per_s (finished runs; the CPU may be shared).
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from .claims import interval, mean_over_tasks
+from .tables import markdown_table
+
+LATE_FRACTION = 0.25
+CI_COLUMNS = ("q_gap", "q_gap_late", "anchor_beats_actor", "final_return")
+
+
+def _late(rows: pd.DataFrame) -> pd.DataFrame:
+    rows = rows.sort_values("step")
+    return rows.tail(max(1, int(np.ceil(LATE_FRACTION * len(rows)))))
+
+
+def per_run(diagnostics: pd.DataFrame, tidy: pd.DataFrame) -> pd.DataFrame:
+    """One row per (task, variant, seed) with each run's own numbers."""
+    out = []
+    diag = diagnostics.drop_duplicates(["task", "variant", "seed", "step"])
+    evals = tidy.drop_duplicates(["task", "variant", "seed", "step"])
+    for (task, variant, seed), rows in diag.groupby(["task", "variant", "seed"]):
+        if "q_cvae_max" not in rows or rows["q_cvae_max"].isna().all():
+            continue
+        gap = rows["q_cvae_max"] - rows["q_actor"]
+        late = _late(rows.assign(q_gap=gap))
+        run = {"task": task, "variant": variant, "seed": int(seed), "diag_rows": len(rows),
+               "last_diag_step": int(rows["step"].max()), "q_gap": gap.mean(),
+               "q_gap_late": late["q_gap"].mean(), "rows_gap_above_0": (gap > 0).mean()}
+        for column in ("anchor_beats_actor", "kl_active_dims", "cvae_kl", "support_action_std"):
+            if column in rows:
+                run[column] = rows[column].mean()
+                run[f"{column}_late"] = late[column].mean()
+        ev = evals[(evals["task"] == task) & (evals["variant"] == variant)
+                   & (evals["seed"] == seed)].sort_values("step")
+        run["last_eval_step"] = int(ev["step"].max()) if len(ev) else None
+        run["run_dir"] = ev["run_dir"].iloc[0] if len(ev) and "run_dir" in ev else None
+        run["status"] = ev["status"].iloc[0] if len(ev) and "status" in ev else None
+        out.append(run)
+    return pd.DataFrame(out)
+
+
+def _ms_per_update(run_dir) -> float:
+    try:
+        record = json.loads((Path(run_dir) / "run.json").read_text())
+        speed = record.get("updates_per_s")
+        return 1000.0 / speed if speed else np.nan
+    except (OSError, TypeError, ValueError):
+        return np.nan
+
+
+def mechanism_summary(diagnostics: pd.DataFrame, tidy: pd.DataFrame, reps: int = 2000,
+                      seed: int = 0) -> pd.DataFrame:
+    """One row per (task, variant): means over seeds, [CI] for CI_COLUMNS (see module doc)."""
+    runs = per_run(diagnostics, tidy)
+    rows = []
+    if runs.empty:
+        return pd.DataFrame(columns=["task", "variant", "seeds"])
+    evals = tidy.drop_duplicates(["task", "variant", "seed", "step"])
+    for (task, variant), group in runs.groupby(["task", "variant"], sort=False):
+        ev = evals[(evals["task"] == task) & (evals["variant"] == variant)]
+        common = int(ev.groupby("seed")["step"].max().min()) if len(ev) else None
+        final = (ev[ev["step"] == common].set_index("seed")["return"] if common is not None
+                 else pd.Series(dtype=float))
+        group = group.assign(final_return=group["seed"].map(final))
+        row = {"task": task, "variant": variant, "seeds": len(group),
+               "steps": int(group["last_diag_step"].min()), "final_step": common}
+        for column in CI_COLUMNS:
+            values = group[column].dropna().to_numpy(dtype=float)
+            if len(values) == 0:
+                row[column], row[f"{column}_low"], row[f"{column}_high"] = (np.nan,) * 3
+                continue
+            value, low, high = interval([values[:, None]], mean_over_tasks, reps, seed)
+            row[column], row[f"{column}_low"], row[f"{column}_high"] = value, low, high
+        for column in ("rows_gap_above_0", "kl_active_dims_late", "cvae_kl_late",
+                       "support_action_std_late"):
+            row[column] = group[column].mean() if column in group else np.nan
+        costs = [c for c in (_ms_per_update(d) for d in group["run_dir"].dropna())
+                 if np.isfinite(c)]
+        row["ms_per_update"] = float(np.mean(costs)) if costs else np.nan
+        row["finished"] = int((group["status"] == "finished").sum())
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def _ci(row, column, digits=3):
+    value = row[column]
+    if not np.isfinite(value):
+        return "–"
+    return (f"{value:.{digits}g} [{row[column + '_low']:.{digits}g}, "
+            f"{row[column + '_high']:.{digits}g}]")
+
+
+def mechanism_table(diagnostics, tidy, out_prefix, labels=None, reps=2000, seed=0):
+    """Writes out_prefix.{csv,md,tex}; returns the summary."""
+    from .io import write_csv, write_text
+    from .names import display_name
+    from .tables import latex_escape
+
+    summary = mechanism_summary(diagnostics, tidy, reps, seed)
+    write_csv(f"{out_prefix}.csv", summary)
+    header = ["task", "variant", "seeds (finished)", "steps", "Q-CVAE max − actor Q",
+              "late (last 25 %)", "rows > 0", "anchor beats actor", "active latent dims (late)",
+              "KL (late)", "support std (late)", "final return", "ms / update"]
+    body = []
+    for _, r in summary.iterrows():
+        body.append([r["task"], display_name(r["variant"], labels),
+                     f"{r['seeds']} ({r['finished']})", str(r["steps"]), _ci(r, "q_gap"),
+                     _ci(r, "q_gap_late"), f"{r['rows_gap_above_0']:.2f}",
+                     _ci(r, "anchor_beats_actor", 2), f"{r['kl_active_dims_late']:.2f}",
+                     f"{r['cvae_kl_late']:.2g}", f"{r['support_action_std_late']:.2g}",
+                     _ci(r, "final_return", 4),
+                     f"{r['ms_per_update']:.0f}" if np.isfinite(r["ms_per_update"]) else "–"])
+    note = ("\nMeans over seeds; [95% stratified-bootstrap CI over seeds]. Q values are the "
+            "target critics' min; 'rows > 0' is the fraction of diagnostics rows where the "
+            "Q-CVAE's max beats the actor (the paper: 'consistently higher').\n")
+    write_text(f"{out_prefix}.md", markdown_table(header, body) + note)
+    lines = [r"\begin{tabular}{" + "l" * len(header) + "}", r"\toprule",
+             " & ".join(latex_escape(h) for h in header) + r" \\", r"\midrule"]
+    lines += [" & ".join(latex_escape(c) for c in row) + r" \\" for row in body]
+    lines += [r"\bottomrule", r"\end{tabular}"]
+    write_text(f"{out_prefix}.tex", "\n".join(lines) + "\n")
+    return summary
