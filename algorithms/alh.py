@@ -23,17 +23,21 @@ from algorithms.td3 import TD3
 
 HYPERPARAMS = {
     **TD3_HYPERPARAMS,
-    "start_steps": (25_000, "uniform random actions before the policy acts"),
-    "policy_freq": (2, "policy update frequency d: actor and targets every d critic steps"),
-    "hypothesis_dim": (64, "size of the hypothesis vector h that actor and critics also take"),
-    "memory_hidden": (256, "width of the two sigmoid hidden layers of the memory encoder and decoder"),
-    "memory_lr": (3e-4, "Adam learning rate of the memory encoder and decoder"),
-    "h0_lr": (3e-4, "Adam learning rate of the learned initial hypothesis h0"),
-    "train_every": (10, "memory (encoder, decoder, h0) step every this many updates"),
-    "ae_noise": (0.2, "denoising input noise std, times each feature's range over the minibatch"),
-    "diversity_weight": (1.0, "weight of the diversity term -(mse(h_1, h0) + mse(h, h0))"),
-    "norm_eps": (0.03, "eps of the L2 normalisations: x / max(||x||, eps)"),
-    "set_size": (0, "transitions averaged into each row's h during updates; 0: batch_size // 2"),
+    "start_steps": (25_000, "uniform random actions before the policy acts", ">= 0"),
+    "policy_freq": (2, "policy update frequency d: actor and targets every d critic steps", ">= 1"),
+    "hypothesis_dim": (64, "size of the hypothesis vector h that actor and critics also take",
+                       ">= 1"),
+    "memory_hidden": (256, "width of the two sigmoid hidden layers of the memory encoder and decoder",
+                      ">= 1"),
+    "memory_lr": (3e-4, "Adam learning rate of the memory encoder and decoder", "> 0"),
+    "h0_lr": (3e-4, "Adam learning rate of the learned initial hypothesis h0", "> 0"),
+    "train_every": (10, "memory (encoder, decoder, h0) step every this many updates", ">= 1"),
+    "ae_noise": (0.2, "denoising input noise std, times each feature's range over the minibatch",
+                 ">= 0"),
+    "diversity_weight": (1.0, "weight of the diversity term -(mse(h_1, h0) + mse(h, h0))", ">= 0"),
+    "norm_eps": (0.03, "eps of the L2 normalisations: x / max(||x||, eps)", "> 0"),
+    "set_size": (0, "transitions averaged into each row's h during updates; 0: batch_size // 2",
+                 ">= 0"),
 }
 
 

@@ -27,14 +27,16 @@ from algorithms.sac import SAC, GaussianActor
 
 HYPERPARAMS = {
     **SAC_HYPERPARAMS,
-    "hidden": (512, "width of the two hidden layers of actor, critics and V"),
-    "batch_size": (512, "minibatch size of every update"),
-    "start_steps": (10_000, "uniform random actions before the policy acts"),
+    "hidden": (512, "width of the two hidden layers of actor, critics and V", ">= 1"),
+    "batch_size": (512, "minibatch size of every update", ">= 1"),
+    "start_steps": (10_000, "uniform random actions before the policy acts", ">= 0"),
     "target_update_interval": (2, "soft-update the target critics every this many updates "
-                                  "(the authors' default_config: 2)"),
-    "value_lr": (3e-4, "Adam learning rate of the state value V"),
-    "bee_lambda": (0.5, "BEE weight lambda: y = lambda * y_exploit + (1 - lambda) * y_explore"),
-    "expectile": (0.7, "expectile tau of V's regression: weight tau if error >= 0, else 1 - tau"),
+                                  "(the authors' default_config: 2)", ">= 1"),
+    "value_lr": (3e-4, "Adam learning rate of the state value V", "> 0"),
+    "bee_lambda": (0.5, "BEE weight lambda: y = lambda * y_exploit + (1 - lambda) * y_explore",
+                   "[0, 1]"),
+    "expectile": (0.7, "expectile tau of V's regression: weight tau if error >= 0, else 1 - tau",
+                  "(0, 1)"),
     "value_entropy": (True, "V's error is min Q'(s, a) - (V(s) - alpha log pi(a~|s)) as in the "
                             "authors' code; false: min Q'(s, a) - V(s)"),
     "arch": ("bac", "network body: 'bac' = the authors' Linear-LayerNorm-tanh, Linear-ELU, Linear; "

@@ -6,9 +6,9 @@ from algorithms.td3 import TD3
 
 HYPERPARAMS = {
     **TD3_HYPERPARAMS,
-    "n_critics": (1, "number of critics: DDPG has one"),
-    "policy_freq": (1, "policy update frequency d: actor and targets every critic step"),
-    "start_steps": (25_000, "uniform random actions before the policy acts"),
+    "n_critics": (1, "number of critics: DDPG has one", ">= 1"),
+    "policy_freq": (1, "policy update frequency d: actor and targets every critic step", ">= 1"),
+    "start_steps": (25_000, "uniform random actions before the policy acts", ">= 0"),
 }
 
 

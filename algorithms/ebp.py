@@ -24,37 +24,41 @@ from algorithms.td3 import HYPERPARAMS as TD3_HYPERPARAMS
 from algorithms.td3 import TD3
 
 EBP_EXTRAS = {
-    "alpha": (0.11, "Q-guided coefficient alpha of the Q-CVAE loss (Eq. CVAE); 0: 'EBP (w/ CVAE)'"),
-    "H": (10, "number of policy priors H: decoder samples per state in the support set"),
-    "mu": (1.0, "initial expert-policy-guidance coefficient mu (Eq. actor)"),
-    "decay_rate": (0.97, "mu <- decay_rate * mu every decay_every environment steps (Eq. decay_)"),
-    "decay_every": (20_000, "environment steps between two decays of mu"),
+    "alpha": (0.11, "Q-guided coefficient alpha of the Q-CVAE loss (Eq. CVAE); 0: 'EBP (w/ CVAE)'",
+              ">= 0"),
+    "H": (10, "number of policy priors H: decoder samples per state in the support set", ">= 1"),
+    "mu": (1.0, "initial expert-policy-guidance coefficient mu (Eq. actor)", ">= 0"),
+    "decay_rate": (0.97, "mu <- decay_rate * mu every decay_every environment steps (Eq. decay_)",
+                   "(0, 1]"),
+    "decay_every": (20_000, "environment steps between two decays of mu", ">= 1"),
     "pgc": (True, "policy gradient correction: weight J_Sup by g (Eq. margin_cos); false: g = 1"),
-    "margin_per_dim": (0.05, "gradient similarity threshold m = margin_per_dim * |A|"),
+    "margin_per_dim": (0.05, "gradient similarity threshold m = margin_per_dim * |A|", ">= 0"),
     "guidance": ("mse", "J_Sup: squared error to the anchor, or B2PD's KL of action softmaxes",
                  ("mse", "kl")),
     "sup_reduce": ("mean", "J_Sup over action dims: mean (F.mse_loss) or sum (||.||_2^2)",
                    ("mean", "sum")),
-    "cvae_hidden": (750, "width of the two hidden layers of the Q-CVAE encoder and decoder"),
-    "cvae_lr": (3e-4, "Adam learning rate of the Q-CVAE"),
-    "kl_weight": (1.0, "weight of the KL term of Eq. (Rec) (BCQ: 0.5; the paper and B2PD: 1.0)"),
+    "cvae_hidden": (750, "width of the two hidden layers of the Q-CVAE encoder and decoder",
+                    ">= 1"),
+    "cvae_lr": (3e-4, "Adam learning rate of the Q-CVAE", "> 0"),
+    "kl_weight": (1.0, "weight of the KL term of Eq. (Rec) (BCQ: 0.5; the paper and B2PD: 1.0)",
+                  ">= 0"),
     "cvae_q_z": ("encoder", "z of Eq. (cvae_q): the encoder's sample of the batch action (B2PD) "
                  "or the clipped prior sample the anchor is decoded from", ("encoder", "prior")),
     "prior_z_clip": (0.5, "clip c of prior samples z ~ N(0, I) -> [-c, c] (anchor, and H_Q with "
-                     "cvae_q_z=prior); BCQ: 0.5; inf: no clip; > 0"),
+                     "cvae_q_z=prior); BCQ: 0.5; inf: no clip; > 0", "> 0"),
 }
 
 HYPERPARAMS = {
     **TD3_HYPERPARAMS,
-    "start_steps": (10_000, "uniform random actions before the policy acts"),
-    "policy_freq": (1, "policy update frequency d: actor and targets every d critic steps"),
+    "start_steps": (10_000, "uniform random actions before the policy acts", ">= 0"),
+    "policy_freq": (1, "policy update frequency d: actor and targets every d critic steps", ">= 1"),
     **EBP_EXTRAS,
 }
 
 EBP_DDPG_HYPERPARAMS = {
     **DDPG_HYPERPARAMS,
-    "start_steps": (10_000, "uniform random actions before the policy acts"),
-    "policy_freq": (1, "policy update frequency d: actor and targets every d critic steps"),
+    "start_steps": (10_000, "uniform random actions before the policy acts", ">= 0"),
+    "policy_freq": (1, "policy update frequency d: actor and targets every d critic steps", ">= 1"),
     **EBP_EXTRAS,
 }
 

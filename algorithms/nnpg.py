@@ -23,14 +23,15 @@ from algorithms.td3 import TD3
 
 HYPERPARAMS = {
     **TD3_HYPERPARAMS,
-    "start_steps": (10_000, "uniform random actions before the policy acts"),
-    "policy_freq": (1, "policy update frequency d: actor and targets every critic step"),
-    "mu": (1.0, "initial weight mu of the nearest-neighbour term mu * (pi(s) - a~)^2"),
-    "decay_rate": (0.97, "mu <- decay_rate * mu every decay_every environment steps"),
-    "decay_every": (20_000, "environment steps between two decays of mu"),
-    "nn_buffer_size": (200_000, "the anchor is searched among this many most recent stored actions"),
+    "start_steps": (10_000, "uniform random actions before the policy acts", ">= 0"),
+    "policy_freq": (1, "policy update frequency d: actor and targets every critic step", ">= 1"),
+    "mu": (1.0, "initial weight mu of the nearest-neighbour term mu * (pi(s) - a~)^2", ">= 0"),
+    "decay_rate": (0.97, "mu <- decay_rate * mu every decay_every environment steps", "(0, 1]"),
+    "decay_every": (20_000, "environment steps between two decays of mu", ">= 1"),
+    "nn_buffer_size": (200_000, "the anchor is searched among this many most recent stored actions",
+                       ">= 1"),
     "nn_chunk": (0, "stored actions per chunk of the exact search; 0: 1024 on CPU (cache), 8192 "
-                    "when compiled, 16384 on CUDA"),
+                    "when compiled, 16384 on CUDA", ">= 0"),
     "nn_compile": (True, "run each chunk of the search as one torch.compile'd kernel (same "
                          "results; eager if compilation fails)"),
     "sup_reduce": ("mean", "(pi(s) - a~)^2 over action dims: mean (F.mse_loss) or sum (||.||_2^2)",

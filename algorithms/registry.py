@@ -2,6 +2,7 @@
 paper defaults. The training loop's own settings (budget, evaluation, device) live in
 LOOP_HYPERPARAMS. The paper's hyperparameter table is generated from here."""
 import importlib
+import re
 
 ALGORITHMS = {
     "ddpg": "algorithms.ddpg:DDPG",
@@ -18,18 +19,22 @@ DISPLAY_NAMES = {"ddpg": "DDPG", "td3": "TD3", "sac": "SAC", "bac": "BAC", "alh"
                  "nnpg": "NNPG", "ebp_ddpg": "EBP(DDPG)", "ebp": "EBP"}
 
 LOOP_HYPERPARAMS = {
-    "steps": (2_000_000, "environment steps of the run (the paper: 2M)"),
-    "eval_every": (5_000, "evaluate every this many environment steps (and at step 0)"),
-    "eval_episodes": (10, "deterministic evaluation episodes per evaluation"),
-    "diag_every": (1_000, "write the diagnostics (means over this many updates) this often"),
-    "buffer_size": (1_000_000, "replay buffer capacity per member"),
-    "action_repeat": (1, "action repeat, rewards summed (the EBP authors used 2 on DMC; default 1)"),
-    "reward_noise": (0.0, "rate p of Gaussian N(0, 0.01^2) training-reward noise (0.01: every 100 steps)"),
+    "steps": (2_000_000, "environment steps of the run (the paper: 2M)", ">= 1"),
+    "eval_every": (5_000, "evaluate every this many environment steps (and at step 0)", ">= 1"),
+    "eval_episodes": (10, "deterministic evaluation episodes per evaluation", ">= 1"),
+    "diag_every": (1_000, "write the diagnostics (means over this many updates) this often",
+                   ">= 1"),
+    "buffer_size": (1_000_000, "replay buffer capacity per member", ">= 1"),
+    "action_repeat": (1, "action repeat, rewards summed (the EBP authors used 2 on DMC; default 1)",
+                      ">= 1"),
+    "reward_noise": (0.0, "rate p of Gaussian N(0, 0.01^2) training-reward noise (0.01: every 100 steps)",
+                     "[0, 1]"),
     "checkpoint_every": (50_000, "checkpoint into DIR/checkpoint every this many steps (0: only on "
-                                 "SIGTERM/SIGINT); see docs/checkpoint.md"),
-    "keep_checkpoint": (False, "keep the final checkpoint after a finished run (default: delete it)"),
+                                 "SIGTERM/SIGINT); see docs/checkpoint.md", ">= 0"),
+    "keep_checkpoint": (False,
+                        "keep the final checkpoint after a finished run (default: delete it)"),
     "debug_nan_at_step": (0, "TEST HOOK: poison member 0's reward batch with NaN at this update "
-                             "step, to exercise the divergence path (0: off)"),
+                             "step, to exercise the divergence path (0: off)", ">= 0"),
 }
 
 
@@ -47,6 +52,51 @@ def agent_class(algo: str):
 def defaults(algo: str) -> dict:
     """{key: (default, doc[, allowed values])} of the algorithm and the training loop."""
     return {**agent_class(algo).HYPERPARAMS, **LOOP_HYPERPARAMS}
+
+
+_NUMBER = r"[-+]?(?:inf|\d+(?:\.\d*)?(?:e[-+]?\d+)?)"
+_BOUND = re.compile(rf"^(>=|>|<=|<)\s*({_NUMBER})$")
+_INTERVAL = re.compile(rf"^([\[(])\s*({_NUMBER})\s*,\s*({_NUMBER})\s*([\])])$")
+
+
+def in_range(value, spec: str) -> bool:
+    """Whether a number satisfies a range spec: '>= 1', '> 0', '[0, 1)', '(0, 1]', ..."""
+    if (m := _BOUND.match(spec)):
+        bound = float(m.group(2))
+        return {">=": value >= bound, ">": value > bound, "<=": value <= bound,
+                "<": value < bound}[m.group(1)]
+    if (m := _INTERVAL.match(spec)):
+        lo, hi = float(m.group(2)), float(m.group(3))
+        above = value >= lo if m.group(1) == "[" else value > lo
+        below = value <= hi if m.group(4) == "]" else value < hi
+        return above and below
+    raise ValueError(f"not a range: {spec!r}")
+
+
+def valid_values(entry):
+    """The third field of a registry entry: a tuple of allowed values, a range spec, or None."""
+    return entry[2] if len(entry) > 2 else None
+
+
+def check_value(key, value, constraint):
+    """ConfigError (one line: key, value, range) unless value lies in the constraint."""
+    if constraint is None or isinstance(value, bool):
+        return
+    if isinstance(constraint, str):
+        if isinstance(value, (int, float)) and not in_range(value, constraint):
+            raise ConfigError(f"bad value {value} for '{key}': must be {constraint_text(constraint)}")
+    elif value not in constraint:
+        raise ConfigError(f"bad value '{value}' for '{key}'; allowed: "
+                          f"{', '.join(map(str, constraint))}")
+
+
+def constraint_text(constraint) -> str:
+    """'>= 1', 'in [0, 1)', 'one of mse, kl': how a range reads in messages and tables."""
+    if constraint is None:
+        return ""
+    if isinstance(constraint, str):
+        return constraint if _BOUND.match(constraint) else f"in {constraint}"
+    return "one of " + ", ".join(map(str, constraint))
 
 
 def parse_value(key, text, default, allowed=None):
@@ -67,8 +117,9 @@ def parse_value(key, text, default, allowed=None):
             value = text
     except ValueError:
         raise ConfigError(f"bad value '{text}' for '{key}': expected {type(default).__name__}")
-    if allowed is not None and value not in allowed:
-        raise ConfigError(f"bad value '{text}' for '{key}'; allowed: {', '.join(map(str, allowed))}")
+    if isinstance(value, float) and value != value:
+        raise ConfigError(f"bad value '{text}' for '{key}': NaN")
+    check_value(key, value, allowed)
     return value
 
 
@@ -80,14 +131,7 @@ def resolve(algo: str, overrides: dict) -> dict:
     for key, value in overrides.items():
         if key not in table:
             raise ConfigError(f"unknown hyperparameter '{key}' for {algo}; valid: {', '.join(table)}")
-        default, allowed = table[key][0], (table[key][2] if len(table[key]) > 2 else None)
+        default, allowed = table[key][0], valid_values(table[key])
         text = str(value).lower() if isinstance(value, bool) else str(value)
         hp[key] = parse_value(key, text, default, allowed)
-    for key in ("steps", "start_steps", "buffer_size"):
-        if hp.get(key, 0) < 0:
-            raise ConfigError(f"bad value {hp[key]} for '{key}': must be >= 0")
-    for key in ("eval_every", "eval_episodes", "diag_every", "batch_size", "action_repeat", "H",
-                "prior_z_clip"):
-        if not hp.get(key, 1) > 0:
-            raise ConfigError(f"bad value {hp[key]} for '{key}': must be > 0")
     return hp

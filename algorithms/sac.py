@@ -30,14 +30,15 @@ _SHARED = TD3_HYPERPARAMS  # the entries both papers' Table rows share, defined 
 
 HYPERPARAMS = {
     **{key: _SHARED[key] for key in ("hidden", "actor_lr", "critic_lr")},
-    "alpha_lr": (3e-4, "Adam learning rate of log_alpha (the temperature)"),
+    "alpha_lr": (3e-4, "Adam learning rate of log_alpha (the temperature)", "> 0"),
     **{key: _SHARED[key] for key in ("tau", "gamma", "batch_size")},
-    "n_critics": (2, "number of critics; targets and the actor take their minimum"),
-    "start_steps": (10_000, "uniform random actions before the policy acts"),
-    "policy_freq": (1, "policy update frequency d: actor and alpha every d critic steps"),
-    "target_update_interval": (1, "soft-update the target critics every this many updates"),
-    "target_entropy_scale": (1.0, "target entropy = -target_entropy_scale * |A| (SAC: -|A|)"),
-    "init_alpha": (1.0, "initial temperature alpha (softlearning: log_alpha starts at 0)"),
+    "n_critics": (2, "number of critics; targets and the actor take their minimum", ">= 1"),
+    "start_steps": (10_000, "uniform random actions before the policy acts", ">= 0"),
+    "policy_freq": (1, "policy update frequency d: actor and alpha every d critic steps", ">= 1"),
+    "target_update_interval": (1, "soft-update the target critics every this many updates", ">= 1"),
+    "target_entropy_scale": (1.0, "target entropy = -target_entropy_scale * |A| (SAC: -|A|)",
+                             "(-inf, inf)"),
+    "init_alpha": (1.0, "initial temperature alpha (softlearning: log_alpha starts at 0)", "> 0"),
 }
 
 

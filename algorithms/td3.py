@@ -8,18 +8,18 @@ from algorithms.base import Agent, per_member_mean
 from algorithms.nets import Actor, Critics, adam, init_members_from_seeds, soft_update
 
 HYPERPARAMS = {
-    "hidden": (256, "width of the two hidden layers of actor and critics"),
-    "actor_lr": (3e-4, "Adam learning rate of the actor"),
-    "critic_lr": (3e-4, "Adam learning rate of the critics"),
-    "tau": (5e-3, "target update rate: theta' <- tau theta + (1 - tau) theta'"),
-    "gamma": (0.99, "discount factor"),
-    "batch_size": (256, "minibatch size of every update"),
-    "n_critics": (2, "number of critics; the target takes their minimum"),
-    "start_steps": (25_000, "uniform random actions before the policy acts"),
-    "policy_freq": (2, "policy update frequency d: actor and targets every d critic steps"),
-    "policy_noise": (0.2, "target policy smoothing noise epsilon, times max_action"),
-    "noise_clip": (0.5, "clip c of the target smoothing noise, times max_action"),
-    "expl_noise": (0.1, "std of the Gaussian exploration noise, times max_action"),
+    "hidden": (256, "width of the two hidden layers of actor and critics", ">= 1"),
+    "actor_lr": (3e-4, "Adam learning rate of the actor", "> 0"),
+    "critic_lr": (3e-4, "Adam learning rate of the critics", "> 0"),
+    "tau": (5e-3, "target update rate: theta' <- tau theta + (1 - tau) theta'", "(0, 1]"),
+    "gamma": (0.99, "discount factor", "[0, 1)"),
+    "batch_size": (256, "minibatch size of every update", ">= 1"),
+    "n_critics": (2, "number of critics; the target takes their minimum", ">= 1"),
+    "start_steps": (25_000, "uniform random actions before the policy acts", ">= 0"),
+    "policy_freq": (2, "policy update frequency d: actor and targets every d critic steps", ">= 1"),
+    "policy_noise": (0.2, "target policy smoothing noise epsilon, times max_action", ">= 0"),
+    "noise_clip": (0.5, "clip c of the target smoothing noise, times max_action", ">= 0"),
+    "expl_noise": (0.1, "std of the Gaussian exploration noise, times max_action", ">= 0"),
 }
 
 

@@ -13,7 +13,6 @@ next step boundary (then exits 143 / 130) into DIR/checkpoint/; rerunning the sa
 resumes from it, bit-identically on CPU. A NaN or inf in a loss stops the run as "diverged"
 (exit 3). See docs/checkpoint.md for what is saved, the guarantees and the exit codes.
 """
-import argparse
 import ctypes
 import random
 import resource
@@ -32,7 +31,8 @@ import envs
 from algorithms import checkpoint as ckpt
 from algorithms import registry
 from algorithms.checkpoint import CheckpointError, CheckpointStore
-from algorithms.io import write_csv_atomic, write_json_atomic
+from algorithms.outputs import DiagnosticsMeter, SeedOutput, write_value_profile
+from algorithms.progress import Progress
 from algorithms.replay import ReplayBuffer
 
 PACKAGES = ("torch", "numpy", "gymnasium", "mujoco", "box2d", "pybullet", "pybullet_envs_gymnasium",
@@ -117,92 +117,6 @@ def seed_everything(seed: int):
     torch.manual_seed(seed)
 
 
-class SeedOutput:
-    """The three files of one seed: eval.csv, diagnostics.csv, run.json (docs/design.md)."""
-
-    EVAL_COLUMNS = ["step", "return_mean", "return_std", "returns", "wall_s"]
-
-    def __init__(self, folder: Path, record: dict):
-        self.folder = folder
-        self.folder.mkdir(parents=True, exist_ok=True)
-        self.record = record
-        self.eval_rows, self.diag_rows, self.diag_columns = [], [], ["step"]
-
-    def add_eval(self, step, returns, wall_s):
-        self.eval_rows.append([step, f"{np.mean(returns):.6g}", f"{np.std(returns):.6g}",
-                               ";".join(f"{r:.6g}" for r in returns), f"{wall_s:.3f}"])
-        write_csv_atomic(self.folder / "eval.csv", self.EVAL_COLUMNS, self.eval_rows)
-
-    def add_diagnostics(self, step, values: dict):
-        for key in values:
-            if key not in self.diag_columns:
-                self.diag_columns.append(key)
-        self.diag_rows.append({"step": step, **{k: f"{v:.6g}" for k, v in values.items()}})
-
-    def write_diagnostics(self):
-        rows = [[row.get(c, "") for c in self.diag_columns] for row in self.diag_rows]
-        write_csv_atomic(self.folder / "diagnostics.csv", self.diag_columns, rows)
-
-    def write_record(self, **updates):
-        self.record.update(updates)
-        write_json_atomic(self.folder / "run.json", self.record)
-
-
-class DiagnosticsMeter:
-    """Sums each diagnostic [N] on the device; one host transfer per flush, not per update."""
-
-    def __init__(self):
-        self.sums, self.counts = {}, {}
-
-    def add(self, diagnostics: dict):
-        for key, value in diagnostics.items():
-            if key in self.sums:
-                self.sums[key] += value
-                self.counts[key] += 1
-            else:
-                self.sums[key], self.counts[key] = value.detach().clone(), 1
-
-    def flush(self) -> list[dict]:
-        """Per member {name: mean over the interval}; empties the meter."""
-        if not self.sums:
-            return []
-        means = {k: (v / self.counts[k]).float().cpu().numpy() for k, v in self.sums.items()}
-        self.sums, self.counts = {}, {}
-        members = len(next(iter(means.values())))
-        return [{k: float(v[j]) for k, v in means.items()} for j in range(members)]
-
-
-class Progress:
-    """One live line on a terminal (steps/s, last eval return, ETA); silent in logs."""
-
-    def __init__(self, label, total, stream=sys.stderr):
-        self.label, self.total, self.stream = label, total, stream
-        self.enabled = stream.isatty()
-        self.start, self.last_print, self.last_eval = time.time(), 0.0, float("nan")
-
-    def update(self, step, force=False):
-        now = time.time()
-        if not self.enabled or (now - self.last_print < 1.0 and not force):
-            return
-        self.last_print = now
-        rate = step / max(now - self.start, 1e-9)
-        eta = (self.total - step) / rate if rate > 0 else float("inf")
-        self.stream.write(f"\r{self.label} step {step}/{self.total}  {rate:.0f} steps/s  "
-                          f"eval {self.last_eval:.1f}  ETA {format_seconds(eta)}   ")
-        self.stream.flush()
-
-    def close(self):
-        if self.enabled:
-            self.stream.write("\n")
-
-
-def format_seconds(s):
-    if not np.isfinite(s):
-        return "?"
-    s = int(s)
-    return f"{s // 3600}:{s % 3600 // 60:02d}:{s % 60:02d}"
-
-
 def evaluate(agent, eval_envs, seeds, episodes, should_stop=None) -> np.ndarray:
     """`episodes` deterministic episodes per member, all members stepped together; each
     evaluation restarts its env from seed + 100, so every evaluation sees the same start states.
@@ -237,30 +151,6 @@ def evaluate(agent, eval_envs, seeds, episodes, should_stop=None) -> np.ndarray:
         if finished.any():
             ctx = agent.reset_context(ctx, torch.as_tensor(finished, device=agent.device))
     return returns
-
-
-def write_value_profile(agent, outputs, device, points=1001):
-    """The learned state value Q(s, pi(s)) on a grid over ToyEnv's S (the paper's Fig. toy),
-    and beside it the true value V_pi(s) of the learned deterministic policy, rolled out from
-    every grid state (envs.toy_policy_value), so the value error needs no second run."""
-    grid = np.linspace(*envs.TOY_STATE_RANGE, points, dtype=np.float32)
-    obs = torch.as_tensor(grid, device=device).reshape(1, points, 1).expand(agent.members, -1, -1)
-    values = agent.state_value(obs.contiguous()).cpu().numpy()
-
-    @torch.no_grad()
-    def policy(states):  # [N, P] float64 -> [N, P]
-        x = torch.as_tensor(states, dtype=torch.float32, device=device)[..., None]
-        return agent.policy(x)[..., 0].double().cpu().numpy()
-
-    start = np.broadcast_to(grid.astype(np.float64), (agent.members, points))
-    if agent.new_context(agent.members) is None:
-        true_values = envs.toy_policy_value(policy, start, gamma=agent.hp["gamma"])
-    else:  # a policy with a rollout memory (ALH) is not a function of s alone: not rolled out
-        true_values = np.full_like(start, np.nan)
-    for output, member_values, member_true in zip(outputs, values, true_values):
-        write_csv_atomic(output.folder / "value_profile.csv", ["s", "value", "true_value"],
-                         [[f"{s:.6g}", f"{v:.6g}", f"{t:.6g}"]
-                          for s, v, t in zip(grid, member_values, member_true)])
 
 
 def versions() -> dict:
@@ -494,7 +384,7 @@ class _Run:
             output.record.setdefault("resumes", []).append(resume)
             output.record.update(status="running", checkpoint=self.ckpt_info, hyperparams=self.hp)
             # the rows as of the checkpoint: anything written after it is dropped
-            write_csv_atomic(output.folder / "eval.csv", output.EVAL_COLUMNS, output.eval_rows)
+            output.write_eval()
             output.write_diagnostics()
             output.write_record()
             self.outputs.append(output)
@@ -675,73 +565,10 @@ class _Run:
         raise TrainingDiverged(message, info)
 
 
-class OneLineParser(argparse.ArgumentParser):
-    """argparse, but a usage error is one line."""
-
-    def error(self, message):
-        self.exit(2, f"error: {message} (see --help)\n")
-
-
-def parse_sets(items):
-    overrides = {}
-    for item in items:
-        key, sep, value = item.partition("=")
-        if not sep or not key or not value:
-            raise registry.ConfigError(f"malformed --set '{item}': expected key=value")
-        overrides[key] = value
-    return overrides
-
-
 def main(argv=None):
-    parser = OneLineParser(prog="python -m algorithms.train", description=__doc__.split("\n\n")[0])
-    parser.add_argument("--algo", required=True, help=f"one of {', '.join(registry.ALGORITHMS)}")
-    parser.add_argument("--task", required=True, help="a task id of envs.TASKS")
-    parser.add_argument("--seed", type=int, nargs="+", default=[0], help="one or more seeds")
-    parser.add_argument("--steps", type=int, help="environment steps (default: the paper's 2M)")
-    parser.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
-                        help="override hyperparameters (see the registry)")
-    parser.add_argument("--out", required=True, help="output folder; one seed{S}/ per seed")
-    parser.add_argument("--device", default="auto", help="auto (CUDA when present), cpu, cuda")
-    parser.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
-    parser.add_argument("--fresh", action="store_true",
-                        help="discard OUT/checkpoint (and a divergence marker) and start over")
-    parser.add_argument("--restart-if-unusable", action="store_true",
-                        help="discard an unusable checkpoint (corrupt, truncated, another "
-                             "configuration) with a warning and start over, instead of refusing")
-    parser.add_argument("--diverged-ok", action="store_true",
-                        help=f"exit 0 instead of {EXIT_DIVERGED} when the run diverges")
-    args = parser.parse_args(argv)
-    try:
-        overrides = parse_sets(args.set)
-        if args.steps is not None:
-            overrides["steps"] = str(args.steps)
-        hp = registry.resolve(args.algo, overrides)
-        if args.task not in envs.TASKS:
-            envs.make(args.task, 0)  # raises the one-line unknown-task error
-        if len(set(args.seed)) != len(args.seed):
-            raise registry.ConfigError(f"repeated seed in --seed {args.seed}")
-        if args.threads < 1:
-            raise registry.ConfigError("--threads must be >= 1")
-        for key in ("checkpoint_every", "debug_nan_at_step"):
-            if hp[key] < 0:
-                raise registry.ConfigError(f"bad value {hp[key]} for '{key}': must be >= 0")
-    except (registry.ConfigError, ValueError) as error:
-        sys.exit(f"error: {error}")
-    try:
-        train(args.algo, args.task, args.seed, hp, args.out, args.device, args.threads,
-              fresh=args.fresh, restart_if_unusable=args.restart_if_unusable)
-    except TrainingInterrupted as stop:
-        sys.stderr.write(f"{stop}\n")
-        sys.exit(stop.exit_code)
-    except TrainingDiverged as diverged:
-        sys.stderr.write(f"{diverged}\n")
-        sys.exit(0 if args.diverged_ok else EXIT_DIVERGED)
-    except CheckpointError as error:
-        sys.stderr.write(f"error: {error}\n")
-        sys.exit(EXIT_CHECKPOINT)
-    except KeyboardInterrupt:  # a second SIGINT: stopped without a new checkpoint
-        sys.stderr.write("interrupted twice: stopped at once; the previous checkpoint is kept\n")
-        sys.exit(128 + signal.SIGINT)
+    """The command line (algorithms/cli.py); `python -m algorithms.train` runs it."""
+    from algorithms.cli import main as cli_main
+    return cli_main(argv)
 
 
 if __name__ == "__main__":

@@ -1,0 +1,85 @@
+"""The training command line, `python -m algorithms.train` (docs/design.md, docs/checkpoint.md):
+arguments checked before any work starts, then algorithms.train.train, and every way it can
+end as one line and a documented exit code."""
+import argparse
+import signal
+import sys
+
+import envs
+from algorithms import registry
+from algorithms.checkpoint import CheckpointError
+from algorithms.train import (EXIT_CHECKPOINT, EXIT_DIVERGED, TrainingDiverged,
+                              TrainingInterrupted, train)
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """argparse, but a usage error is one line."""
+
+    def error(self, message):
+        self.exit(2, f"error: {message} (see --help)\n")
+
+
+def parse_sets(items):
+    overrides = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key or not value:
+            raise registry.ConfigError(f"malformed --set '{item}': expected key=value")
+        overrides[key] = value
+    return overrides
+
+
+def main(argv=None):
+    parser = OneLineParser(prog="python -m algorithms.train", description="Train one algorithm on one task, one or more seeds.")
+    parser.add_argument("--algo", required=True, help=f"one of {', '.join(registry.ALGORITHMS)}")
+    parser.add_argument("--task", required=True, help="a task id of envs.TASKS")
+    parser.add_argument("--seed", type=int, nargs="+", default=[0], help="one or more seeds")
+    parser.add_argument("--steps", type=int, help="environment steps (default: the paper's 2M)")
+    parser.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
+                        help="override hyperparameters (see the registry)")
+    parser.add_argument("--out", required=True, help="output folder; one seed{S}/ per seed")
+    parser.add_argument("--device", default="auto", help="auto (CUDA when present), cpu, cuda")
+    parser.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
+    parser.add_argument("--fresh", action="store_true",
+                        help="discard OUT/checkpoint (and a divergence marker) and start over")
+    parser.add_argument("--restart-if-unusable", action="store_true",
+                        help="discard an unusable checkpoint (corrupt, truncated, another "
+                             "configuration) with a warning and start over, instead of refusing")
+    parser.add_argument("--diverged-ok", action="store_true",
+                        help=f"exit 0 instead of {EXIT_DIVERGED} when the run diverges")
+    args = parser.parse_args(argv)
+    try:
+        overrides = parse_sets(args.set)
+        if args.steps is not None:
+            overrides["steps"] = str(args.steps)
+        hp = registry.resolve(args.algo, overrides)
+        if args.task not in envs.TASKS:
+            envs.make(args.task, 0)  # raises the one-line unknown-task error
+        if len(set(args.seed)) != len(args.seed):
+            raise registry.ConfigError(f"repeated seed in --seed {args.seed}")
+        if args.threads < 1:
+            raise registry.ConfigError("--threads must be >= 1")
+        for key in ("checkpoint_every", "debug_nan_at_step"):
+            if hp[key] < 0:
+                raise registry.ConfigError(f"bad value {hp[key]} for '{key}': must be >= 0")
+    except (registry.ConfigError, ValueError) as error:
+        sys.exit(f"error: {error}")
+    try:
+        train(args.algo, args.task, args.seed, hp, args.out, args.device, args.threads,
+              fresh=args.fresh, restart_if_unusable=args.restart_if_unusable)
+    except TrainingInterrupted as stop:
+        sys.stderr.write(f"{stop}\n")
+        sys.exit(stop.exit_code)
+    except TrainingDiverged as diverged:
+        sys.stderr.write(f"{diverged}\n")
+        sys.exit(0 if args.diverged_ok else EXIT_DIVERGED)
+    except CheckpointError as error:
+        sys.stderr.write(f"error: {error}\n")
+        sys.exit(EXIT_CHECKPOINT)
+    except KeyboardInterrupt:  # a second SIGINT: stopped without a new checkpoint
+        sys.stderr.write("interrupted twice: stopped at once; the previous checkpoint is kept\n")
+        sys.exit(128 + signal.SIGINT)
+
+
+if __name__ == "__main__":
+    main()
