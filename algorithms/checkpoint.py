@@ -13,7 +13,6 @@ import copy
 import functools
 import hashlib
 import json
-import os
 import pickle
 import random
 import re
@@ -24,6 +23,8 @@ from pathlib import Path
 
 import numpy as np
 import torch
+
+from algorithms.io import write_atomic, write_json_atomic
 
 FORMAT = 1
 META_SUFFIX, DATA_SUFFIX = ".json", ".pt"
@@ -381,19 +382,6 @@ def restore_env(env, state, obs, at_boundary, pre_reset):
 
 
 # ---- the store -------------------------------------------------------------------------------
-def _fsync_dir(folder):
-    try:
-        fd = os.open(folder, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
-
-
 def file_digest(path, chunk=1 << 22):
     h = hashlib.sha256()
     with open(path, "rb") as f:
@@ -417,6 +405,14 @@ class CheckpointStore:
         steps = sorted(int(m.group(1)) for p in self.folder.iterdir() if (m := NAME.match(p.name)))
         return [(s, self.folder / f"ckpt-{s:012d}{META_SUFFIX}",
                  self.folder / f"ckpt-{s:012d}{DATA_SUFFIX}") for s in steps]
+
+    def orphans(self):
+        """Checkpoint files (.pt) without their commit record (.json), oldest first."""
+        if not self.folder.is_dir():
+            return []
+        return sorted(p for p in self.folder.iterdir()
+                      if re.match(r"^ckpt-\d{12}\.pt$", p.name)
+                      and not p.with_suffix(META_SUFFIX).is_file())
 
     def latest_meta(self):
         """The newest commit record, or None; CheckpointError if it cannot be read."""
@@ -457,30 +453,18 @@ class CheckpointStore:
         name = f"ckpt-{step:012d}"
         data_path = self.folder / f"{name}{DATA_SUFFIX}"
         meta_path = self.folder / f"{name}{META_SUFFIX}"
-        tmp = self.folder / f".{name}{DATA_SUFFIX}.tmp{os.getpid()}"
-        try:
-            with open(tmp, "wb") as f:
-                torch.save(payload, f)
-                f.flush()
-                os.fsync(f.fileno())
-            digest, size = file_digest(tmp), tmp.stat().st_size
-            os.replace(tmp, data_path)
-        except BaseException:
-            tmp.unlink(missing_ok=True)
-            raise
-        record = {"format": FORMAT, "step": step, "bytes": size, "sha256": digest,
-                  "written": time.strftime("%Y-%m-%dT%H:%M:%S"), **meta}
-        tmp_meta = self.folder / f".{name}{META_SUFFIX}.tmp{os.getpid()}"
-        try:
-            with open(tmp_meta, "w") as f:
-                json.dump(record, f, indent=1, default=str)
-                f.flush()
-                os.fsync(f.fileno())
-            os.replace(tmp_meta, meta_path)
-        except BaseException:
-            tmp_meta.unlink(missing_ok=True)
-            raise
-        _fsync_dir(self.folder)
+        # The .pt first (hashed, durable), then its commit record: a kill in between leaves the
+        # previous complete pair, and the orphan .pt is pruned by the next save.
+        written = {}
+
+        def measure(tmp):
+            written["sha256"], written["bytes"] = file_digest(tmp), tmp.stat().st_size
+        write_atomic(data_path, lambda f: torch.save(payload, f), mode="wb",
+                     before_replace=measure)
+        record = {"format": FORMAT, "step": step, "bytes": written["bytes"],
+                  "sha256": written["sha256"], "written": time.strftime("%Y-%m-%dT%H:%M:%S"),
+                  **meta}
+        write_json_atomic(meta_path, record)
         self.prune(keep=step)
         record["seconds"] = time.perf_counter() - start
         return record
@@ -508,7 +492,6 @@ class CheckpointStore:
     # divergence marker: a rerun of a diverged run reports it again instead of retraining
     def mark_diverged(self, info):
         self.folder.mkdir(parents=True, exist_ok=True)
-        from algorithms.io import write_json_atomic
         write_json_atomic(self.folder / DIVERGED_MARKER, info)
 
     def diverged(self):

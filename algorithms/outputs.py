@@ -1,5 +1,7 @@
 """What one training process writes per seed: eval.csv, diagnostics.csv, run.json (SeedOutput),
 the diagnostics' interval means (DiagnosticsMeter) and ToyEnv's value profile (docs/design.md)."""
+import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -37,6 +39,26 @@ class SeedOutput:
     def write_diagnostics(self):
         rows = [[row.get(c, "") for c in self.diag_columns] for row in self.diag_rows]
         write_csv_atomic(self.folder / "diagnostics.csv", self.diag_columns, rows)
+
+    def write_failure(self, message):
+        """status "failed" and the one-line error into run.json. On a full disk the atomic
+        write (a new file) fails; the record is then rewritten in place, into the blocks the
+        old run.json already holds, so it never stays "running"."""
+        self.record.update(status="failed", error=message)
+        try:
+            self.write_record()
+        except OSError:
+            text = json.dumps(self.record, indent=1, default=str).encode()
+            try:
+                fd = os.open(self.folder / "run.json", os.O_WRONLY)
+                try:
+                    os.write(fd, text)
+                    os.ftruncate(fd, len(text))
+                    os.fsync(fd)
+                finally:
+                    os.close(fd)
+            except OSError:
+                pass  # nothing more can be done: the error itself is raised to the caller
 
     def write_record(self, **updates):
         self.record.update(updates)

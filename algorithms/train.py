@@ -14,6 +14,7 @@ resumes from it, bit-identically on CPU. A NaN or inf in a loss stops the run as
 (exit 3). See docs/checkpoint.md for what is saved, the guarantees and the exit codes.
 """
 import ctypes
+import errno
 import random
 import resource
 import signal
@@ -34,6 +35,7 @@ from algorithms.checkpoint import CheckpointError, CheckpointStore
 from algorithms.outputs import DiagnosticsMeter, SeedOutput, write_value_profile
 from algorithms.progress import Progress
 from algorithms.replay import ReplayBuffer
+from algorithms.run_guard import RunLock, finished_state
 
 PACKAGES = ("torch", "numpy", "gymnasium", "mujoco", "box2d", "pybullet", "pybullet_envs_gymnasium",
             "dm_control")
@@ -240,6 +242,33 @@ def train(algo, task, seeds, hp, out, device="auto", threads=1, progress=True, *
         if loop_setting(hp, key) < 0:
             raise registry.ConfigError(f"bad value {hp[key]} for '{key}': must be >= 0")
     out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise NotADirectoryError(errno.ENOTDIR, "--out is a file, not a folder", str(out))
+    with RunLock(out):  # the first write into out: one process per folder from here on
+        if not fresh:
+            state, finished = finished_state(out, seeds, lambda record: config_difference(
+                seed_config(record), run_config(algo, task, [record.get("seed")], hp)))
+            if state == "finished":
+                sys.stderr.write(f"{out}: already finished (seeds {', '.join(map(str, seeds))}, "
+                                 f"same configuration); nothing to do\n")
+                return [out / f"seed{s}" for s in seeds]
+            if state == "mixed":
+                sys.stderr.write(f"{out}: seed(s) {', '.join(map(str, finished))} already "
+                                 f"finished with this configuration; training the others\n")
+                seeds = [s for s in seeds if s not in finished]
+        return _train_locked(algo, task, seeds, hp, out, device, progress, resume, fresh,
+                             restart_if_unusable, handle_signals, callback)
+
+
+def seed_config(record: dict) -> dict:
+    """A finished seed's run.json as a run_config() of that one seed: a run's identity is its
+    algorithm, task, seed and hyperparameters, whatever seeds shared its process."""
+    return run_config(record.get("algo"), record.get("task"), [record.get("seed")],
+                      record.get("hyperparams", {}))
+
+
+def _train_locked(algo, task, seeds, hp, out, device, progress, resume, fresh,
+                  restart_if_unusable, handle_signals, callback):
     store = CheckpointStore(out / "checkpoint")
     config = run_config(algo, task, seeds, hp)
     if fresh:
@@ -275,6 +304,11 @@ def load_checkpoint(store, config):
                               f"({difference}){ckpt.FRESH_HINT}")
     meta = store.latest_meta()
     if meta is None:
+        orphans = store.orphans()
+        if orphans:
+            raise CheckpointError(f"partial checkpoint: {orphans[-1]} has no commit record "
+                                  f"({orphans[-1].with_suffix(ckpt.META_SUFFIX).name}), so it "
+                                  f"cannot be verified and was not loaded{ckpt.FRESH_HINT}")
         return None, None
     difference = config_difference(meta.get("config", {}), config)
     if difference:
@@ -328,8 +362,12 @@ class _Run:
             if self.discarded:
                 record["discarded_checkpoint"] = self.discarded
             output = SeedOutput(self.out / f"seed{s}", record)
-            output.write_record()
-            output.write_diagnostics()  # an empty diagnostics.csv replaces any stale one
+            old = output.folder / "run.json"
+            # --fresh over a finished run: its files stay until the first evaluation replaces them
+            output.replacing = old.is_file() and '"finished"' in old.read_text()
+            if not output.replacing:
+                output.write_record()
+                output.write_diagnostics()  # an empty diagnostics.csv replaces any stale one
             self.outputs.append(output)
         self.start = time.time()
         for env, s in zip(self.train_envs, self.seeds):
@@ -395,6 +433,19 @@ class _Run:
 
     # ---- the loop ------------------------------------------------------------------------
     def go(self, meta, box):
+        try:
+            return self._go(meta, box)
+        except (TrainingInterrupted, TrainingDiverged, KeyboardInterrupt):
+            raise
+        except Exception as error:  # noqa: BLE001 (recorded, then raised as it was)
+            message = " ".join(f"{type(error).__name__}: {error}".split())
+            for output in self.outputs:
+                output.write_failure(message)
+            if self.progress:
+                self.progress.close()
+            raise
+
+    def _go(self, meta, box):
         payload = box.pop()
         if meta is None:
             self.start_fresh()
@@ -466,6 +517,9 @@ class _Run:
             output.add_eval(step, member_returns, wall)
             output.write_diagnostics()
             output.write_record(steps_done=step, wall_s=wall)
+            if getattr(output, "replacing", False):  # the replaced run's last file goes now
+                (output.folder / "value_profile.csv").unlink(missing_ok=True)
+                output.replacing = False
         if self.progress:
             self.progress.last_eval = float(returns.mean())
         self.pending_eval = False

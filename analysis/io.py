@@ -1,34 +1,18 @@
-"""Atomic output files: everything is written to a temporary file in the target's folder and
-renamed over the target, so a reader (or a kill) never sees half a file."""
+"""The analysis's output files, through the project's one atomic writer (algorithms/io.py)."""
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
-
-def _atomic(path, write, mode="w"):
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=path.suffix)
-    try:
-        with os.fdopen(fd, mode, **({"newline": ""} if "b" not in mode else {})) as f:
-            write(f)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
+from algorithms.io import write_atomic, write_text_atomic
 
 
 def write_text(path, text: str) -> Path:
-    return _atomic(path, lambda f: f.write(text))
+    return write_text_atomic(path, text)
 
 
 def write_csv(path, frame) -> Path:
     """A DataFrame as CSV without the index."""
-    return _atomic(path, lambda f: frame.to_csv(f, index=False, lineterminator="\n"))
+    return write_atomic(path, lambda f: frame.to_csv(f, index=False, lineterminator="\n"))
 
 
 def save_figure(fig, out_prefix) -> list[Path]:
@@ -38,7 +22,7 @@ def save_figure(fig, out_prefix) -> list[Path]:
     paths = []
     for fmt in ("pdf", "png"):
         path = Path(f"{out_prefix}.{fmt}")
-        paths.append(_atomic(path, lambda f: fig.savefig(f, format=fmt, dpi=150,
-                                                         bbox_inches="tight"), mode="wb"))
+        paths.append(write_atomic(path, lambda f: fig.savefig(f, format=fmt, dpi=150,
+                                                              bbox_inches="tight"), mode="wb"))
     plt.close(fig)
     return paths

@@ -66,6 +66,8 @@ def _read_table(ref) -> pd.DataFrame:
 def _missing_reason(runs: pd.DataFrame, seed: int, step: int) -> str:
     """Why seed `seed` has no evaluation at `step`, in a few words."""
     rows = runs[runs["seed"] == seed]
+    if rows.empty:
+        return "no run"
     last = int(rows["step"].max())
     status = rows["status"].iloc[0]
     budget = rows["budget"].iloc[0]
@@ -74,16 +76,20 @@ def _missing_reason(runs: pd.DataFrame, seed: int, step: int) -> str:
         if status == "running":
             return f"running, at {last}"
         if status == "diverged":
-            return f"diverged at {last}"
+            at = rows["diverged_at"].iloc[0] if "diverged_at" in rows else math.nan
+            return f"diverged at {int(at) if np.isfinite(at) else last}"
+        if status == "failed":
+            return f"failed at {last}"
         if budget < step:
             return f"budget {budget}"
         return f"ended at {last}"
     return f"no eval at step {step}"
 
 
-def _cell_stats(runs: pd.DataFrame, step: int, ddof: int):
-    """(mean, std, n, note, partial) of one (task, variant, step) over seeds; runs non-empty."""
-    seeds = sorted(runs["seed"].unique())
+def _cell_stats(runs: pd.DataFrame, step: int, ddof: int, expected_seeds=()):
+    """(mean, std, n, note, partial) of one (task, variant, step) over seeds; runs non-empty.
+    expected_seeds: the seeds the config asked for (a seed without any run counts as lacking)."""
+    seeds = sorted(set(runs["seed"].unique()) | set(expected_seeds))
     at = runs[runs["step"] == step]
     values = at["return"].astype(float)
     finite = at[np.isfinite(values)]
@@ -112,7 +118,7 @@ def _cell_stats(runs: pd.DataFrame, step: int, ddof: int):
 
 
 def results_cells(tidy: pd.DataFrame, steps, variants, tasks, ddof: int = STD_DDOF,
-                  decimals: int = 0) -> pd.DataFrame:
+                  decimals: int = 0, expected_seeds=()) -> pd.DataFrame:
     """The long table behind `results_table` (columns RESULT_COLUMNS)."""
     tidy = with_defaults(tidy)
     keys = ["task", "variant", "seed", "step"]
@@ -133,7 +139,7 @@ def results_cells(tidy: pd.DataFrame, steps, variants, tasks, ddof: int = STD_DD
                     row.append(dict(task=task, step=step, variant=variant, mean=math.nan,
                                     std=math.nan, n_seeds=0, note="missing", cell="missing"))
                     continue
-                mean, std, n, note, partial = _cell_stats(runs, step, ddof)
+                mean, std, n, note, partial = _cell_stats(runs, step, ddof, expected_seeds)
                 if n == 0:
                     cell = note
                 else:
@@ -218,18 +224,21 @@ def compare_with_paper(cells: pd.DataFrame, paper_ref) -> pd.DataFrame:
 
 def results_table(tidy: pd.DataFrame, steps, variants, tasks, out_prefix, paper_ref=None,
                   ddof: int = STD_DDOF, decimals: int = 0,
-                  labels: dict | None = None) -> pd.DataFrame:
+                  labels: dict | None = None, expected_seeds=()) -> pd.DataFrame:
     """The paper's Gym results table: rows (task, step), columns variants, cells 'mean ± std'
     over seeds of the evaluation at exactly that step; the best mean per row (as displayed,
     ties included) in bold. A variant with no run on a task: 'missing'; runs that do not reach
-    the step: 'n/a (budget B)' / 'n/a (running, at S)' / ...; some seeds only: '(k/m seeds)'.
+    the step: 'n/a (budget B)' / 'n/a (running, at S)' / 'n/a (diverged at S)' (the divergence
+    step from run.json) / ...; some seeds only: '(k/m seeds)', m counting expected_seeds (the
+    config's seeds) whether or not they have a run.
 
     Writes out_prefix.md, .tex, .csv (long: RESULT_COLUMNS). With paper_ref (a path or frame
     of tables/paper/gym_results.csv) also out_prefix_vs_paper.md and .csv. Returns the long
     table (and the comparison as `.attrs['vs_paper']`)."""
     steps = [int(s) for s in steps]
     variants, tasks = list(variants), list(tasks)
-    cells = results_cells(tidy, steps, variants, tasks, ddof=ddof, decimals=decimals)
+    cells = results_cells(tidy, steps, variants, tasks, ddof=ddof, decimals=decimals,
+                          expected_seeds=expected_seeds)
     prefix = str(out_prefix)
     write_csv(prefix + ".csv", cells)
     write_text(prefix + ".md", _results_markdown(cells, steps, variants, tasks, labels))

@@ -25,9 +25,9 @@ log = logging.getLogger(__name__)
 
 RECORD_KEYS = ["experiment", "suite", "task", "variant", "algo", "seed"]
 EVAL_REQUIRED = ["step", "return_mean"]
-STATUSES = ("running", "finished", "diverged")
+STATUSES = ("running", "finished", "diverged", "failed")
 TIDY_COLUMNS = RECORD_KEYS + ["step", "return", "return_std", "wall_s", "status", "diverged",
-                              "budget", "run_dir"]
+                              "budget", "run_dir", "diverged_at"]
 
 
 class RunFileError(Exception):
@@ -172,8 +172,15 @@ def load_runs(records, problems: list | None = None) -> pd.DataFrame:
             "budget": meta["budget"] if meta["budget"] is not None else int(ev["step"].max()),
             "run_dir": str(rec["run_dir"]),
         })
+        run = meta["run"]
+        divergence = run.get("divergence") if isinstance(run.get("divergence"), dict) else {}
+        frame["diverged_at"] = divergence.get("step", math.nan)
         if meta["status"] == "diverged":
-            log.info("%s: diverged; kept and flagged", rec["run_dir"])
+            _report(problems, f"DIVERGED {rec['run_dir']}: at step {divergence.get('step', '?')}"
+                              f" ({divergence.get('quantity', 'not finite')}); kept and flagged")
+        elif meta["status"] == "failed":
+            _report(problems, f"FAILED {rec['run_dir']}: {run.get('error', 'no message')}; its "
+                              f"evaluations up to step {int(ev['step'].max())} are kept")
         frames.append(frame)
     tidy = pd.concat(frames, ignore_index=True) if frames else pd.DataFrame(
         {c: pd.Series(dtype="object") for c in TIDY_COLUMNS})

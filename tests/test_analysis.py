@@ -107,9 +107,29 @@ def test_corrupt_inputs_are_reported_and_skipped(tmp_path, runs):
 def test_diverged_run_is_kept_and_flagged(tmp_path):
     r = make_run(tmp_path, HC, "ebp", 0, STEPS, [0.0, 1.0, 2.0], status="diverged")
     frame = tidy.load_runs([r])
-    assert len(frame) == 3 and frame["diverged"].all() and frame.attrs["problems"] == []
+    assert len(frame) == 3 and frame["diverged"].all()
+    assert len(frame.attrs["problems"]) == 1 and frame.attrs["problems"][0].startswith("DIVERGED")
     cells = tables.results_cells(frame, [200000], ["ebp"], [HC])
     assert "diverged" in cells.iloc[0]["note"]
+
+
+def test_divergence_step_failed_runs_and_lacking_seeds_are_named(tmp_path):
+    """The cell names the step the run diverged at (run.json), not its last evaluation; failed
+    and diverged runs are in the problems; the cell counts the config's seeds that lack runs."""
+    runs = [make_run(tmp_path, HC, "ebp", 0, [0, 100000], [0.0, 1.0], status="diverged",
+                     divergence={"step": 150000, "quantity": "critic_loss"}),
+            make_run(tmp_path, HC, "ebp", 1, STEPS, [0.0, 1.0, 2.0]),
+            make_run(tmp_path, HC, "td3", 0, [0, 100000], [0.0, 1.0], status="failed",
+                     error="OSError: [Errno 28] No space left on device")]
+    problems = []
+    frame = tidy.load_runs(runs, problems)
+    assert any(p.startswith("DIVERGED") and "at step 150000" in p for p in problems)
+    assert any(p.startswith("FAILED") and "No space left" in p for p in problems)
+    cells = tables.results_cells(frame, [200000], ["ebp", "td3"], [HC], expected_seeds=[0, 1, 2])
+    ebp, td3 = cells.iloc[0], cells.iloc[1]
+    assert "diverged at 150000" in ebp["note"] and "1/3 seeds" in ebp["cell"]
+    assert "no run" in ebp["note"]                   # seed 2 was never run
+    assert "failed at 100000" in td3["cell"]
 
 
 def test_load_diagnostics_wide(tmp_path):

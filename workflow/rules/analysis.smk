@@ -91,6 +91,7 @@ rule table_results:
         steps=experiment_value("results_steps"),
         variants=experiment_value("variants"),
         tasks=experiment_value("tasks"),
+        seeds=experiment_value("seeds"),
         labels=experiment_labels,
     log:
         f"{RESULTS}/logs/tables/{{experiment}}_results.log",
@@ -111,6 +112,7 @@ rule table_results_vs_paper:
         steps=experiment_value("results_steps"),
         variants=experiment_value("variants"),
         tasks=experiment_value("tasks"),
+        seeds=experiment_value("seeds"),
         labels=experiment_labels,
     log:
         f"{RESULTS}/logs/tables/{{experiment}}_results_vs_paper.log",

@@ -18,7 +18,8 @@ p = snakemake.params  # noqa: F821
 inputs = snakemake.input  # noqa: F821
 paper = inputs.paper if "paper" in inputs.keys() else None
 tidy = pd.read_csv(inputs.tidy)
-args = dict(steps=p.steps, variants=p.variants, tasks=p.tasks, labels=dict(p.labels))
+args = dict(steps=p.steps, variants=p.variants, tasks=p.tasks, labels=dict(p.labels),
+            expected_seeds=list(p.seeds))
 if paper is None:
     results_table(tidy, out_prefix=p.prefix, **args)
 else:
