@@ -241,9 +241,11 @@ def test_cli_refuses_a_corrupt_checkpoint_and_fresh_starts_over(tmp_path, capsys
     record = json.loads((tmp_path / "seed0" / "run.json").read_text())
     assert record["status"] == "finished" and record["resumes"] == []
     assert "corrupt" in record["discarded_checkpoint"]
-    _, path = interrupted_run(tmp_path)
+    again = tmp_path / "again"  # (tmp_path now holds a finished run: a rerun is a no-op)
+    _, path = interrupted_run(again)
+    args[args.index("--out") + 1] = str(again)
     main(args + ["--fresh"])  # --fresh discards even a good one
-    record = json.loads((tmp_path / "seed0" / "run.json").read_text())
+    record = json.loads((again / "seed0" / "run.json").read_text())
     assert record["status"] == "finished" and record["resumes"] == []
 
 
