@@ -472,21 +472,25 @@ def format_hyperparameter(value) -> str:
 
 def hyperparameter_table(registry_defaults, out_prefix, labels: dict | None = None) -> pd.DataFrame:
     """Table all_hyper generated from the algorithm registry: registry_defaults is
-    {algo: {key: (value, doc[, allowed])}}. Rows = hyperparameter keys (first-seen order over the
+    {algo: {key: (value, doc[, valid range or set])}}. Rows = hyperparameter keys (first-seen order over the
     algorithms in the paper's order), columns = algorithms, '-' where an algorithm lacks the
     key; `description` is the first doc string found for the key.
     Writes out_prefix.md, .tex, .csv (wide, as displayed); returns the frame."""
     algos = sorted(registry_defaults, key=algo_sort_key)
-    keys, docs = [], {}
+    from algorithms.registry import constraint_text
+
+    keys, docs, ranges = [], {}, {}
     for algo in algos:
         for key, entry in registry_defaults[algo].items():
             if key not in docs:
                 keys.append(key)
                 docs[key] = str(entry[1]) if isinstance(entry, (tuple, list)) and len(entry) > 1 \
                     else ""
+                ranges[key] = constraint_text(entry[2]) if isinstance(entry, (tuple, list)) \
+                    and len(entry) > 2 else ""
     rows = []
     for key in keys:
-        row = {"hyperparameter": key, "description": docs[key]}
+        row = {"hyperparameter": key, "description": docs[key], "valid": ranges[key]}
         for algo in algos:
             entry = registry_defaults[algo].get(key)
             if entry is None:
@@ -495,11 +499,12 @@ def hyperparameter_table(registry_defaults, out_prefix, labels: dict | None = No
                 value = entry[0] if isinstance(entry, (tuple, list)) else entry
                 row[algo] = format_hyperparameter(value)
         rows.append(row)
-    frame = pd.DataFrame(rows, columns=["hyperparameter", "description"] + algos)
+    frame = pd.DataFrame(rows, columns=["hyperparameter", "description", "valid"] + algos)
     prefix = str(out_prefix)
     write_csv(prefix + ".csv", frame)
-    header = ["Hyper-parameter"] + [display_name(a, labels) for a in algos] + ["Description"]
-    table_rows = [[r["hyperparameter"]] + [r[a] for a in algos] + [r["description"]]
+    header = ["Hyper-parameter"] + [display_name(a, labels) for a in algos] + ["Valid",
+                                                                              "Description"]
+    table_rows = [[r["hyperparameter"]] + [r[a] for a in algos] + [r["valid"], r["description"]]
                   for r in rows]
     write_text(prefix + ".md", markdown_table(header, table_rows))
     lines = [r"\begin{tabular}{l" + "c" * len(algos) + "}", r"\toprule",

@@ -259,18 +259,20 @@ def test_runtime_table(tmp_path):
 
 
 def test_hyperparameter_table(tmp_path):
-    registry = {"ebp": {"lr": (3e-4, "learning rate"), "H": (10, "policy priors", (1, 5, 10)),
-                        "mu": (1.0, "weight"), "tau": (0.005, "target rate")},
-                "td3": {"lr": (3e-4, "learning rate"), "policy_freq": (2, "delay d")}}
+    registry = {"ebp": {"lr": (3e-4, "learning rate", "> 0"), "H": (10, "policy priors", (1, 5, 10)),
+                        "mu": (1.0, "weight"), "tau": (0.005, "target rate", "(0, 1]")},
+                "td3": {"lr": (3e-4, "learning rate"), "policy_freq": (2, "delay d", ">= 1")}}
     frame = tables.hyperparameter_table(registry, tmp_path / "hp")
-    assert list(frame.columns) == ["hyperparameter", "description", "td3", "ebp"]
+    assert list(frame.columns) == ["hyperparameter", "description", "valid", "td3", "ebp"]
+    valid = frame.set_index("hyperparameter")["valid"]
+    assert valid["H"] == "one of 1, 5, 10" and valid["tau"] == "in (0, 1]" and valid["mu"] == ""
     f = frame.set_index("hyperparameter")
     assert f.loc["lr", "td3"] == "3e-4" and f.loc["H", "td3"] == "-"
     assert f.loc["mu", "ebp"] == "1.0" and f.loc["tau", "ebp"] == "5e-3"
     assert f.loc["policy_freq", "ebp"] == "-" and f.loc["H", "ebp"] == "10"
     assert f.loc["policy_freq", "description"] == "delay d"
     md = (tmp_path / "hp.md").read_text()
-    assert "| policy_freq | 2 | - | delay d |" in md
+    assert "| policy_freq | 2 | - | >= 1 | delay d |" in md
     assert r"policy\_freq" in (tmp_path / "hp.tex").read_text()
 
 

@@ -108,13 +108,24 @@ BAD_CONFIGS = {
     "empty seed list": (
         _set(["experiments", "e", "seeds"], []),
         "config error: experiments.e.seeds: [] should be non-empty"),
+    "out-of-range hyperparameter": (
+        _set(["variants", "ebp", "set"], {"H": 0}),
+        "config error: variant 'ebp': bad value 0 for 'H': must be >= 1"),
+    "malformed claims file": (
+        lambda cfg: cfg.update(analysis={"claims": str(BAD_CLAIMS)}),
+        "config error: claims file: claim 'x': unknown statistic 'median'"),
     "seed groups that do not divide": (
         lambda cfg: cfg.update(train={"seeds_per_job": 3}),
         "config error: train.seeds_per_job = 3 does not divide the 2 seeds of variant"),
 }
 
 
+BAD_CLAIMS = Path(tempfile.gettempdir()) / "ebp-suite-bad-claims.yaml"
+
+
 def _run_bad(tmp_path, name, edit):
+    BAD_CLAIMS.write_text("schema: 1\nclaims:\n- {id: x, words: w, where: w, statistic: median, "
+                          "tasks: [A], step: 1, rule: {side: above, threshold: 0}}\n")
     case = tmp_path / re.sub(r"\W+", "_", name)
     case.mkdir()
     config = case / "config.yaml"
@@ -280,3 +291,21 @@ def test_configs_match_the_schema(config):
     schema = yaml.safe_load((ROOT / "workflow/schemas/config.schema.yaml").read_text())
     cfg = yaml.safe_load((ROOT / "config" / config).read_text())
     jsonschema.validators.validator_for(schema)(schema).validate(cfg)
+
+
+def test_a_docs_or_analysis_change_never_retrains_a_finished_run(tmp_path):
+    """Snakemake's rerun triggers on the train rule are its params and shell command: touching
+    docs or analysis code leaves a finished run alone (docs/checkpoint.md, "In the workflow")."""
+    cfg = {"variants": {"td3": {"algo": "td3"}},
+           "train": {"set": {"hidden": 16, "batch_size": 8, "eval_episodes": 1}},
+           "experiments": {"e": {"variants": ["td3"], "tasks": ["ToyEnv"], "seeds": [0],
+                                 "budget": {"steps": 120, "eval_every": 60, "start_steps": 50}}}}
+    config = tmp_path / "config.yaml"
+    config.write_text(yaml.safe_dump(cfg))
+    workdir = tmp_path / "wd"
+    first = snakemake("tables", "--cores", "1", f"--configfile={config}", workdir=workdir)
+    assert first.returncode == 0, first.stderr[-2000:]
+    for path in (ROOT / "docs" / "ebp.md", ROOT / "analysis" / "tables.py"):
+        os.utime(path)
+    dry = snakemake("tables", "-n", "--quiet", "rules", f"--configfile={config}", workdir=workdir)
+    assert dry.returncode == 0 and "train" not in job_counts(dry.stdout), dry.stdout
