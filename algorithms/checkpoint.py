@@ -53,8 +53,16 @@ GYM_WRAPPER_SKIP = {"env", "_action_space", "_observation_space", "_metadata", "
                     "_saved_kwargs", "_ezpickle_args", "_ezpickle_kwargs", "spec"}
 
 
+CUSTOM_STATE = "__checkpoint_state__"
+
+
 def capture(obj, skip_types=(), path="agent"):
-    """{attribute: Node} for every attribute of obj worth saving (see the module docstring)."""
+    """{attribute: Node} for every attribute of obj worth saving (see the module docstring).
+    An object with checkpoint_state() / restore_checkpoint_state(state) (the single-seed plug-in
+    adapter, algorithms/plugin.py) is saved through those instead."""
+    if callable(getattr(obj, "checkpoint_state", None)):
+        return {CUSTOM_STATE: _capture(obj.checkpoint_state(), tuple(skip_types),
+                                       f"{path}.checkpoint_state()", set())}
     return _capture_attrs(obj, tuple(skip_types), path, set())
 
 
@@ -122,6 +130,9 @@ def _module_extras(module):
 
 def restore(obj, state, path="agent"):
     """Load capture(obj)'s output back into obj (in place where possible)."""
+    if CUSTOM_STATE in state:
+        obj.restore_checkpoint_state(_restore(None, state[CUSTOM_STATE], path))
+        return
     for name, node in state.items():
         current = getattr(obj, name, None)
         setattr(obj, name, _restore(current, node, f"{path}.{name}"))

@@ -95,7 +95,10 @@ def write_value_profile(agent, outputs, device, points=1001):
     every grid state (envs.toy_policy_value), so the value error needs no second run."""
     grid = np.linspace(*envs.TOY_STATE_RANGE, points, dtype=np.float32)
     obs = torch.as_tensor(grid, device=device).reshape(1, points, 1).expand(agent.members, -1, -1)
-    values = agent.state_value(obs.contiguous()).cpu().numpy()
+    try:
+        values = agent.state_value(obs.contiguous()).cpu().numpy()
+    except NotImplementedError:  # a plug-in without value(obs): "not applicable"
+        values = np.full((agent.members, points), np.nan)
 
     @torch.no_grad()
     def policy(states):  # [N, P] float64 -> [N, P]
@@ -103,9 +106,9 @@ def write_value_profile(agent, outputs, device, points=1001):
         return agent.policy(x)[..., 0].double().cpu().numpy()
 
     start = np.tile(grid.astype(np.float64), (agent.members, 1))
-    if agent.new_context(agent.members) is None:
-        true_values = envs.toy_policy_value(policy, start, gamma=agent.hp["gamma"])
-    else:  # a policy with a rollout memory (ALH) is not a function of s alone: not rolled out
+    if agent.new_context(agent.members) is None and getattr(agent, "PLAIN", None) is None:
+        true_values = envs.toy_policy_value(policy, start, gamma=agent.hp.get("gamma", 0.99))
+    else:  # ALH (a rollout memory) and single-seed plug-ins (one state per call): not rolled out
         true_values = np.full_like(start, np.nan)
     for output, member_values, member_true in zip(outputs, values, true_values):
         write_csv_atomic(output.folder / "value_profile.csv", ["s", "value", "true_value"],

@@ -43,10 +43,26 @@ class ConfigError(ValueError):
 
 
 def agent_class(algo: str):
-    if algo not in ALGORITHMS:
-        raise ConfigError(f"unknown algorithm '{algo}'; known algorithms: {', '.join(ALGORITHMS)}")
-    module, name = ALGORITHMS[algo].split(":")
-    return getattr(importlib.import_module(module), name)
+    """A built-in short name, or 'package.module:Class' of a plug-in (algorithms/plugin.py)."""
+    if algo in ALGORITHMS:
+        module, name = ALGORITHMS[algo].split(":")
+        return getattr(importlib.import_module(module), name)
+    if ":" not in algo:
+        raise ConfigError(f"unknown algorithm '{algo}'; known algorithms: {', '.join(ALGORITHMS)}, "
+                          f"or a plug-in as 'package.module:Class'")
+    from algorithms.plugin import PluginError, load_class
+    try:
+        return load_class(algo)
+    except PluginError as error:
+        raise ConfigError(str(error)) from None
+
+
+def display_name(algo: str) -> str:
+    """The paper's name of a built-in; a plug-in's DISPLAY_NAME (default: its class name)."""
+    if algo in DISPLAY_NAMES:
+        return DISPLAY_NAMES[algo]
+    cls = agent_class(algo)
+    return getattr(cls, "DISPLAY_NAME", None) or cls.__name__
 
 
 def defaults(algo: str) -> dict:

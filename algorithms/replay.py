@@ -31,7 +31,8 @@ class ReplayBuffer:
 
     FIELDS = ("obs", "act", "rew", "next_obs", "not_done")
 
-    def __init__(self, members, obs_dim, act_dim, capacity, device, seed=0, compact=True):
+    def __init__(self, members, obs_dim, act_dim, capacity, device, seed=0, compact=True,
+                 member_seeds=None):
         self.capacity, self.members, self.device = int(capacity), members, device
         self.obs_dim, self.act_dim, self.compact = obs_dim, act_dim, bool(compact)
         self.ptr, self.size = 0, 0
@@ -40,6 +41,10 @@ class ReplayBuffer:
         self.storage = {k: torch.zeros(members, self.capacity, shape[k], device=device)
                         for k in fields}
         self.generator = torch.Generator(device=device).manual_seed(seed)
+        # member_seeds: one index generator per member (single-seed plug-ins), so a member's
+        # minibatches do not depend on the members beside it; default: one shared generator
+        self.member_generators = None if member_seeds is None else [
+            torch.Generator(device=device).manual_seed(int(s)) for s in member_seeds]
         self._member_index = torch.arange(members, device=device)[:, None]
         if self.compact:
             # rows [0, C): obs of each slot; rows [C, C + F): one ring per member of the next
@@ -149,8 +154,12 @@ class ReplayBuffer:
     # ---- reading ------------------------------------------------------------------------------
     def sample(self, batch_size) -> dict:
         """Independent uniform indices per member: each field [N, batch_size, dim]."""
-        idx = torch.randint(0, self.size, (self.members, batch_size), device=self.device,
-                            generator=self.generator)
+        if self.member_generators is not None:
+            idx = torch.stack([torch.randint(0, self.size, (batch_size,), device=self.device,
+                                             generator=g) for g in self.member_generators])
+        else:
+            idx = torch.randint(0, self.size, (self.members, batch_size), device=self.device,
+                                generator=self.generator)
         return self.gather(idx)
 
     def gather(self, idx) -> dict:
@@ -183,6 +192,8 @@ class ReplayBuffer:
                  "members": self.members, "obs_dim": self.obs_dim, "act_dim": self.act_dim,
                  "ptr": self.ptr, "size": n, "generator": self.generator.get_state(),
                  "storage": {k: v[:, :n].cpu() for k, v in self.storage.items()}}
+        if self.member_generators is not None:
+            state["member_generators"] = [g.get_state() for g in self.member_generators]
         if self.compact:
             fhead = torch.as_tensor(self._fhead, device=self.device)
             count = int(self._fcount.max())
@@ -202,6 +213,8 @@ class ReplayBuffer:
         n, cap = state["size"], self.capacity
         self.ptr, self.size = state["ptr"], n
         self.generator.set_state(state["generator"])
+        for g, saved in zip(self.member_generators or [], state.get("member_generators", [])):
+            g.set_state(saved)
         if self.compact:
             count = state["final_count"]
             self._finals = self.initial_finals(cap)

@@ -341,7 +341,9 @@ class _Run:
                                                 hp, device)
         self.steps = hp["steps"]
         capacity = max(1, min(hp["buffer_size"], self.steps))
-        self.buffer = ReplayBuffer(len(seeds), obs_dim, act_dim, capacity, device, seed=seeds[0])
+        per_member = getattr(self.agent, "PLAIN", None) is not None  # single-seed plug-in
+        self.buffer = ReplayBuffer(len(seeds), obs_dim, act_dim, capacity, device, seed=seeds[0],
+                                   member_seeds=seeds if per_member else None)
         self.agent.attach_replay(self.buffer)
         self.meter = DiagnosticsMeter()
         self.progress = Progress(f"{algo} {task} seeds {','.join(map(str, seeds))}", self.steps) \

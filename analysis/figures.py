@@ -556,71 +556,81 @@ def _suite_panels(suites):
     return fig, list(axes.flat)
 
 
-def probability_of_improvement_figure(tidy: pd.DataFrame, out_prefix, target: str = "ebp",
+def probability_of_improvement_figure(tidy: pd.DataFrame, out_prefix, target="ebp",
                                       baselines=None, suites=None, reps: int = POI_REPS,
                                       seed: int = 0, last_k: int = 1, at_step: int | None = None,
                                       labels: dict | None = None) -> list[str]:
     """rliable's probability of improvement P(target > baseline) per suite (one panel per
-    suite) with stratified-bootstrap 95% CIs (`reps` replications; np.random.seed(seed) right
-    before each rliable call, one call per (suite, baseline)). Per pair, the tasks where both
-    have runs are used. P(improvement) is rank-based per task, so raw final scores are used
+    suite; one row of panels per target when `target` is a list, e.g. EBP and a plug-in) with
+    stratified-bootstrap 95% CIs (`reps` replications; np.random.seed(seed) right before each
+    rliable call, one call per (target, suite, baseline)). Per pair, the tasks where both have
+    runs are used. P(improvement) is rank-based per task, so raw final scores are used
     (normalising would not change it). CSV: suite, target, baseline, probability, ci_low,
     ci_high, n_tasks, tasks, n_runs_target, n_runs_baseline, reps, seed, note."""
-    from rliable import library as rly
-    from rliable import metrics
-
+    targets = [target] if isinstance(target, str) else list(target)
     scores = final_scores(tidy, last_k, at_step)
     notes = list(scores.attrs["notes"])
     suites = _suites(scores, suites)
-    fig, axes = _suite_panels(suites)
+    ncols = max(len(suites), 1)
+    fig, grid = plt.subplots(len(targets), ncols, figsize=(4.2 * ncols, 3.4 * len(targets)),
+                             squeeze=False)
     rows = []
-    for ax, suite in zip(axes, suites):
-        s = scores[scores["suite"] == suite]
-        names = sorted(set(s["variant"]) - {target}, key=algo_sort_key) if baselines is None \
-            else [b for b in baselines if b != target]
-        if s.empty or target not in set(s["variant"]) or not names:
-            why = "no runs" if s.empty else (f"no {display_name(target, labels)} runs"
-                                             if target not in set(s["variant"]) else "no baselines")
-            _empty_panel(ax, suite_display(suite), why)
-            notes.append(f"{suite}: {why}")
-            for b in names:
-                rows.append(dict(suite=suite, target=target, baseline=b, note=why))
-            continue
-        values, lows, highs = [], [], []
-        for b in names:
-            tasks = sorted(set(s.loc[s["variant"] == target, "task"])
-                           & set(s.loc[s["variant"] == b, "task"]))
-            row = dict(suite=suite, target=target, baseline=b, n_tasks=len(tasks),
-                       tasks=";".join(tasks), reps=reps, seed=seed)
-            if not tasks:
-                row["note"] = f"no task with runs of both {target} and {b}"
-                notes.append(f"{suite}: {row['note']}")
-                values.append(np.nan), lows.append(np.nan), highs.append(np.nan)
-                rows.append(row)
-                continue
-            x, nx, note_x = score_matrix(s, target, tasks)
-            y, ny, note_y = score_matrix(s, b, tasks)
-            np.random.seed(seed)
-            point, interval = rly.get_interval_estimates(
-                {f"{target},{b}": (x, y)}, metrics.probability_of_improvement, reps=reps,
-                confidence_interval_size=CONFIDENCE)
-            p = float(np.squeeze(point[f"{target},{b}"]))
-            lo, hi = np.asarray(interval[f"{target},{b}"], dtype=float).reshape(-1)[:2]
-            row.update(probability=p, ci_low=float(lo), ci_high=float(hi), n_runs_target=nx,
-                       n_runs_baseline=ny, note="; ".join(n for n in (note_x, note_y) if n))
-            rows.append(row)
-            values.append(p), lows.append(float(lo)), highs.append(float(hi))
-        _interval_panel(ax, [display_name(b, labels) for b in names], values, lows, highs,
-                        f"P({display_name(target, labels)} > Y)", lambda _: "tab:blue",
-                        ref_line=0.5)
-        ax.set_xlim(0, 1)
-        ax.set_title(suite_display(suite), fontsize=10)
-    if not suites:
-        _empty_panel(axes[0], "", "no runs")
-        notes.append("no suites with runs")
+    for i, tgt in enumerate(targets):
+        for ax, suite in zip(grid[i], suites):
+            rows += _poi_panel(ax, scores[scores["suite"] == suite], suite, tgt, baselines, reps,
+                               seed, labels, notes)
+        if not suites:
+            _empty_panel(grid[i][0], "", "no runs")
+            notes.append("no suites with runs")
     columns = ["suite", "target", "baseline", "probability", "ci_low", "ci_high", "n_tasks",
                "tasks", "n_runs_target", "n_runs_baseline", "reps", "seed", "note"]
     return _finish(fig, out_prefix, pd.DataFrame(rows, columns=columns), notes)
+
+
+def _poi_panel(ax, s, suite, target, baselines, reps, seed, labels, notes):
+    """One panel: P(target > each baseline) on one suite's final scores; returns the rows."""
+    from rliable import library as rly
+    from rliable import metrics
+
+    rows = []
+    names = sorted(set(s["variant"]) - {target}, key=algo_sort_key) if baselines is None \
+        else [b for b in baselines if b != target]
+    if s.empty or target not in set(s["variant"]) or not names:
+        why = "no runs" if s.empty else (f"no {display_name(target, labels)} runs"
+                                         if target not in set(s["variant"]) else "no baselines")
+        _empty_panel(ax, suite_display(suite), why)
+        notes.append(f"{suite}: {why}")
+        return [dict(suite=suite, target=target, baseline=b, note=why) for b in names]
+    values, lows, highs = [], [], []
+    for b in names:
+        tasks = sorted(set(s.loc[s["variant"] == target, "task"])
+                       & set(s.loc[s["variant"] == b, "task"]))
+        row = dict(suite=suite, target=target, baseline=b, n_tasks=len(tasks),
+                   tasks=";".join(tasks), reps=reps, seed=seed)
+        if not tasks:
+            row["note"] = f"no task with runs of both {target} and {b}"
+            notes.append(f"{suite}: {row['note']}")
+            values.append(np.nan), lows.append(np.nan), highs.append(np.nan)
+            rows.append(row)
+            continue
+        x, nx, note_x = score_matrix(s, target, tasks)
+        y, ny, note_y = score_matrix(s, b, tasks)
+        np.random.seed(seed)
+        point, interval = rly.get_interval_estimates(
+            {f"{target},{b}": (x, y)}, metrics.probability_of_improvement, reps=reps,
+            confidence_interval_size=CONFIDENCE)
+        p = float(np.squeeze(point[f"{target},{b}"]))
+        lo, hi = np.asarray(interval[f"{target},{b}"], dtype=float).reshape(-1)[:2]
+        row.update(probability=p, ci_low=float(lo), ci_high=float(hi), n_runs_target=nx,
+                   n_runs_baseline=ny, note="; ".join(n for n in (note_x, note_y) if n))
+        rows.append(row)
+        values.append(p), lows.append(float(lo)), highs.append(float(hi))
+    _interval_panel(ax, [display_name(b, labels) for b in names], values, lows, highs,
+                    f"P({display_name(target, labels)} > Y)", lambda _: "tab:blue",
+                    ref_line=0.5)
+    ax.set_xlim(0, 1)
+    ax.set_title(suite_display(suite), fontsize=10)
+    return rows
 
 
 AGGREGATES = {"Median": "aggregate_median", "IQM": "aggregate_iqm", "Mean": "aggregate_mean"}

@@ -19,7 +19,11 @@ train:
     eval_episodes: 2
     diag_every: 100       # diagnostics rows within the tiny budget (q_values figure)
 
+# the worked plug-in example (docs/own_algorithm.md), from a folder named here, not installed
+plugins: [examples]
+
 analysis:
+  target: [ebp, td3-ln]   # P(EBP > each) and P(TD3-LN > each)
   poi_reps: 200
   aggregate_reps: 500
   profile_reps: 200
@@ -54,11 +58,12 @@ variants: &variants
   td3-noise0.05: {algo: td3, set: {reward_noise: 0.05}, label: "TD3 (5% noise)"}
   td3-noise0.1: {algo: td3, set: {reward_noise: 0.1}, label: "TD3 (10% noise)"}
   ebp-kl: {algo: ebp, set: {guidance: kl}, label: "EBP (w/ KL)"}
+  td3-ln: {algo: "td3_layernorm:TD3LayerNorm"}   # a single-seed plug-in (examples/)
 
 experiments:
   gym:
     description: Gym (smoke)
-    variants: [ddpg, td3, sac, bac, alh, nnpg, ebp_ddpg, ebp]
+    variants: [ddpg, td3, sac, bac, alh, nnpg, ebp_ddpg, ebp, td3-ln]
     tasks: [HalfCheetah-v5]
     seeds: [0, 1]
     budget: &budget {steps: 300, eval_every: 150, start_steps: 100}

@@ -33,6 +33,8 @@ rule table_hyperparameters:
     params:
         prefix=output_prefix,
         labels=PLAN.analysis["hyperparameter_labels"],
+        plugins=PLAN.plugins(),
+        plugin_paths=PLAN.plugin_paths,
     log:
         f"{RESULTS}/logs/tables/hyperparameters.log",
     conda:

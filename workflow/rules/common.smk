@@ -138,6 +138,7 @@ class Plan:
         validate_schema(cfg)
         self.cfg = cfg
         self.root = _results_root(cfg)
+        self.plugin_paths = self._plugin_paths(cfg.get("plugins") or [])
         self.train = {"threads": 1, "seeds_per_job": 1, "device": "auto", "mem_mb": 4000,
                       "runtime": 1440, "gpu": 0, "gres": "", "set": {}, **cfg.get("train", {})}
         self.analysis = {"smooth_window": 1, "last_k": 1, "target": "ebp", "poi_reps": 2000,
@@ -152,14 +153,37 @@ class Plan:
         self._build_runs()
         self._check_pools()
 
+    @staticmethod
+    def _plugin_paths(paths):
+        """The config's `plugins:` folders (relative to the working directory), put on
+        sys.path here and on PYTHONPATH in every job, so a plug-in need not be installed."""
+        out = []
+        for path in paths:
+            folder = Path(path).resolve()
+            if not folder.is_dir():
+                config_error(f"plugins: '{path}' is not a folder (paths are relative to the "
+                             f"working directory, {Path.cwd()})")
+            out.append(str(folder))
+            if str(folder) not in sys.path:
+                sys.path.insert(0, str(folder))
+        return out
+
+    def plugins(self):
+        """The plug-in algorithms ('package.module:Class') the variants name."""
+        return sorted({v["algo"] for v in self.variants.values()
+                       if v["algo"] not in registry.ALGORITHMS})
+
     # -- variants
     def _check_variant_names(self):
         self.variants = {}
         for name, spec in self.cfg["variants"].items():
             algo = spec["algo"]
             if algo not in registry.ALGORITHMS:
-                config_error(f"variant '{name}': unknown algorithm '{algo}'; known algorithms: "
-                             f"{_known(registry.ALGORITHMS)}")
+                try:  # a plug-in, 'package.module:Class' (docs/own_algorithm.md)
+                    registry.agent_class(algo)
+                except registry.ConfigError as err:
+                    config_error(f"variant '{name}': {err}".replace(
+                        "known algorithms: ", "known algorithms: ", 1))
             self.variants[name] = {"algo": algo, "set": dict(spec.get("set") or {}),
                                    "label": spec.get("label")}
 
@@ -206,6 +230,8 @@ class Plan:
             return v["label"]
         if variant in registry.DISPLAY_NAMES:
             return registry.DISPLAY_NAMES[variant]
+        if v["algo"] not in registry.ALGORITHMS:  # a plug-in: its DISPLAY_NAME
+            return registry.display_name(v["algo"])
         return variant
 
     def labels(self, experiments):
@@ -277,9 +303,12 @@ class Plan:
                 "tables": tables, "figures": figures, "labels": dict(spec.get("labels") or {}),
                 "results_steps": results_steps, "paper_results": spec.get("paper_results"),
                 "runtime_paper": spec.get("runtime_paper"), "q_variant": q_variant}
-        if self.analysis["target"] not in self.variants and any(
-                "probability_of_improvement" in e["figures"] for e in self.experiments.values()):
-            config_error(f"analysis.target '{self.analysis['target']}' is not a defined variant")
+        targets = self.analysis["target"]
+        targets = [targets] if isinstance(targets, str) else list(targets)
+        if any("probability_of_improvement" in e["figures"] for e in self.experiments.values()):
+            for target in targets:
+                if target not in self.variants:
+                    config_error(f"analysis.target '{target}' is not a defined variant")
 
     # -- runs
     @staticmethod
@@ -561,6 +590,7 @@ def experiment_benchmarks(wildcards):
 
 
 REFERENCE_SCORES = repo_path(PLAN.analysis["reference_scores"])
+PYTHONPATH = ":".join([str(REPO)] + PLAN.plugin_paths)
 CLAIMS_FILE = repo_path(PLAN.analysis["claims"])
 
 

@@ -21,7 +21,7 @@ rule train:
         out=train_out,
         device=PLAN.train["device"],
         python=PYTHON,
-        repo=str(REPO),
+        pythonpath=PYTHONPATH,
     wildcard_constraints:
         task=WILDCARD_TASK,
         variant=WILDCARD_VARIANT,
@@ -34,7 +34,7 @@ rule train:
         ENV
     shell:
         "OMP_NUM_THREADS={threads} MKL_NUM_THREADS={threads} "
-        "PYTHONPATH={params.repo:q}${{PYTHONPATH:+:$PYTHONPATH}} "
+        "PYTHONPATH={params.pythonpath:q}${{PYTHONPATH:+:$PYTHONPATH}} "
         "{params.python:q} -m algorithms.train --algo {params.algo} --task {wildcards.task} "
         "--seed {params.seeds} --steps {params.steps} {params.overrides} "
         "--out {params.out:q} --threads {threads} --device {params.device} --diverged-ok "

@@ -29,6 +29,15 @@ properties:
     type: string
     default: results
 
+  plugins:
+    description: >
+      folders holding plug-in algorithms (docs/own_algorithm.md), relative to the working
+      directory; put on sys.path and on every job's PYTHONPATH, so a variant's
+      `algo: package.module:Class` need not be installed
+    type: array
+    items: {type: string}
+    default: []
+
   train:
     type: object
     additionalProperties: false
@@ -93,8 +102,11 @@ properties:
         minimum: 1
         default: 1
       target:
-        description: the variant whose probability of improvement is shown
-        type: string
+        description: >
+          the variant whose probability of improvement over every other is shown, or a list
+          of them (one row of panels each, e.g. [ebp, my-plugin])
+        type: [string, array]
+        items: {type: string}
         default: ebp
       poi_reps:
         type: integer

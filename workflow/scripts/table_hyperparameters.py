@@ -13,8 +13,10 @@ from analysis.tables import hyperparameter_table  # noqa: E402
 # the protocol's loop settings are rows of the table too; checkpointing and test hooks are not
 PROTOCOL = ("steps", "eval_every", "eval_episodes", "buffer_size", "action_repeat", "reward_noise")
 protocol = {key: registry.LOOP_HYPERPARAMS[key] for key in PROTOCOL}
-defaults = {algo: {**registry.agent_class(algo).HYPERPARAMS, **protocol}
-            for algo in registry.ALGORITHMS}
-labels = {**registry.DISPLAY_NAMES, **dict(snakemake.params.labels)}  # noqa: F821
+p = snakemake.params  # noqa: F821
+sys.path[:0] = [path for path in p.plugin_paths if path not in sys.path]
+algos = list(registry.ALGORITHMS) + list(p.plugins)  # the eight and the config's plug-ins
+defaults = {algo: {**registry.agent_class(algo).HYPERPARAMS, **protocol} for algo in algos}
+labels = {**{a: registry.display_name(a) for a in algos}, **dict(p.labels)}
 hyperparameter_table(defaults, snakemake.params.prefix, labels=labels)  # noqa: F821
 log.info("hyperparameters of %s", ", ".join(defaults))

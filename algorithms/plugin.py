@@ -1,0 +1,200 @@
+"""Algorithms from outside the repository (docs/own_algorithm.md): `--algo package.module:Class`.
+
+Two kinds of class are accepted; the suite tells them apart itself.
+- A **member-axis agent** subclasses algorithms.base.Agent, as the eight built-ins do, and works
+  on [N, B, dim] tensors (one member per seed).
+- A **single-seed agent** is plain PyTorch, the sfujim/TD3 way:
+      __init__(self, obs_dim, act_dim, action_low, action_high, hp, device)
+      act(self, obs, explore) -> action          obs [obs_dim] -> [act_dim], within the bounds
+      train_step(self, batch, step) -> dict      batch: obs, act, rew, next_obs, not_done [B, .]
+      state_dict(self) / load_state_dict(self, state)
+      value(self, obs) -> [B]                    optional: Q(s, pi(s)) for ToyEnv's value profile
+  SingleSeedAgents runs one instance per seed behind the member-axis interface. Each instance
+  draws from its own random generators (torch CPU and CUDA, numpy's global, Python's
+  `random`): they are swapped in around each of its calls and saved in checkpoints, so a
+  member's results do not depend on the seeds beside it, and resume is bit-identical on CPU.
+
+Both kinds declare HYPERPARAMS = {key: (default, doc[, valid range or set])} in the built-ins'
+format (algorithms/registry.py) and may set DISPLAY_NAME (default: the class name).
+"""
+import importlib
+import random
+import re
+
+import numpy as np
+import torch
+
+from algorithms.base import Agent
+
+SINGLE_SEED_METHODS = ("act", "train_step", "state_dict", "load_state_dict")
+LOOP_READS = ("start_steps", "batch_size")  # the loop's own keys that an algorithm declares
+NAME = re.compile(r"^[A-Za-z_][\w.]*:[A-Za-z_]\w*$")
+
+
+class PluginError(ValueError):
+    """A plug-in that cannot be used; the message is one line naming the fault."""
+
+
+def load_class(spec: str):
+    """'package.module:Class' -> the class. PluginError (one line) if the module does not import,
+    the class is missing, or it is neither kind of agent."""
+    if not NAME.match(spec):
+        raise PluginError(f"'{spec}' is neither a built-in algorithm nor 'package.module:Class'")
+    module_name, class_name = spec.split(":")
+    try:
+        module = importlib.import_module(module_name)
+    except Exception as error:  # noqa: BLE001 (any import failure is the plug-in's fault)
+        detail = " ".join(f"{type(error).__name__}: {error}".split())
+        raise PluginError(f"plug-in module '{module_name}' does not import ({detail}); is its "
+                          f"folder on PYTHONPATH (CLI) or in the config's `plugins:`?") from None
+    cls = getattr(module, class_name, None)
+    if not isinstance(cls, type):
+        raise PluginError(f"plug-in module '{module_name}' has no class '{class_name}'")
+    check_hyperparams(spec, getattr(cls, "HYPERPARAMS", None))
+    if issubclass(cls, Agent):
+        return cls
+    missing = [m for m in SINGLE_SEED_METHODS if not callable(getattr(cls, m, None))]
+    if missing:
+        raise PluginError(f"plug-in '{spec}' is not an algorithms.base.Agent and lacks the "
+                          f"single-seed method(s) {', '.join(missing)} (docs/own_algorithm.md)")
+    return type(cls.__name__, (SingleSeedAgents,),
+                {"PLAIN": cls, "HYPERPARAMS": cls.HYPERPARAMS,
+                 "DISPLAY_NAME": getattr(cls, "DISPLAY_NAME", cls.__name__),
+                 "__module__": cls.__module__})
+
+
+def check_hyperparams(spec, table):
+    """HYPERPARAMS in the built-ins' format, or PluginError naming the first bad entry."""
+    from algorithms.registry import LOOP_HYPERPARAMS, in_range
+
+    if not isinstance(table, dict):
+        raise PluginError(f"plug-in '{spec}': HYPERPARAMS must be a dict "
+                          f"{{key: (default, doc[, valid range or set])}}")
+    for key in LOOP_READS:
+        if key not in table:
+            raise PluginError(f"plug-in '{spec}': HYPERPARAMS lacks '{key}', which the training "
+                              f"loop reads (docs/own_algorithm.md)")
+    for key, entry in table.items():
+        where = f"plug-in '{spec}': HYPERPARAMS['{key}']"
+        if key in LOOP_HYPERPARAMS:
+            raise PluginError(f"{where}: '{key}' is a training-loop setting; set it with --set")
+        if (not isinstance(entry, tuple) or len(entry) not in (2, 3)
+                or not isinstance(entry[1], str)):
+            raise PluginError(f"{where} must be (default, doc) or (default, doc, valid)")
+        default = entry[0]
+        if not isinstance(default, (bool, int, float, str)):
+            raise PluginError(f"{where}: default {default!r} is not a bool, int, float or str")
+        if len(entry) == 3:
+            valid = entry[2]
+            if isinstance(valid, str):
+                try:
+                    ok = isinstance(default, bool) or in_range(default, valid)
+                except (ValueError, TypeError):
+                    raise PluginError(f"{where}: '{valid}' is not a range like '>= 1' or "
+                                      f"'(0, 1]'") from None
+                if not ok:
+                    raise PluginError(f"{where}: the default {default} is outside {valid}")
+            elif not isinstance(valid, tuple) or default not in valid:
+                raise PluginError(f"{where}: the valid set must be a tuple holding the default")
+
+
+class MemberRandomness:
+    """One member's random generators: the torch CPU (and CUDA) generator, numpy's and Python's
+    global ones. `with rng:` swaps them in, and back out afterwards."""
+
+    def __init__(self, seed: int):
+        outer = self._get()
+        random.seed(seed)
+        np.random.seed(seed % 2**32)
+        torch.manual_seed(seed)
+        self.state = self._get()
+        self._set(outer)
+
+    @staticmethod
+    def _get():
+        return {"torch": torch.get_rng_state(), "numpy": np.random.get_state(),
+                "python": random.getstate(),
+                "cuda": torch.cuda.get_rng_state_all() if torch.cuda.is_available() else None}
+
+    @staticmethod
+    def _set(state):
+        torch.set_rng_state(state["torch"])
+        np.random.set_state(state["numpy"])
+        random.setstate(state["python"])
+        if state["cuda"] is not None and torch.cuda.is_available():
+            torch.cuda.set_rng_state_all(state["cuda"])
+
+    def __enter__(self):
+        self._outer = self._get()
+        self._set(self.state)
+
+    def __exit__(self, *exc):
+        self.state = self._get()
+        self._set(self._outer)
+
+
+def _scalar(value) -> float:
+    if isinstance(value, torch.Tensor):
+        return float(value.detach().reshape(()).item())
+    return float(value)
+
+
+class SingleSeedAgents(Agent):
+    """N single-seed agents (one per seed) behind the member-axis interface of the loop."""
+
+    PLAIN = None  # the plug-in's class (set by load_class)
+
+    def __init__(self, obs_dim, act_dim, action_low, action_high, seeds, hp, device):
+        super().__init__(obs_dim, act_dim, action_low, action_high, seeds, hp, device)
+        self.rngs = [MemberRandomness(s) for s in self.seeds]
+        self.plain = []
+        for rng in self.rngs:
+            with rng:  # each instance is built from its own seed's stream
+                self.plain.append(self.PLAIN(obs_dim, act_dim, np.asarray(action_low),
+                                             np.asarray(action_high), dict(hp), self.device))
+
+    @torch.no_grad()
+    def act(self, obs, ctx=None, explore=False):
+        actions = []
+        for j, (agent, rng) in enumerate(zip(self.plain, self.rngs)):
+            with rng:
+                a = agent.act(obs[j].to(torch.float32), explore)
+            actions.append(torch.as_tensor(a, dtype=torch.float32, device=self.device)
+                           .reshape(self.act_dim))
+        return self.clip_action(torch.stack(actions))
+
+    def update(self, batch, step):
+        rows = []
+        for j, (agent, rng) in enumerate(zip(self.plain, self.rngs)):
+            with rng:
+                out = agent.train_step({k: v[j] for k, v in batch.items()}, step) or {}
+            rows.append({k: _scalar(v) for k, v in out.items()})
+        keys = list(dict.fromkeys(k for row in rows for k in row))
+        return {k: torch.tensor([row.get(k, float("nan")) for row in rows], device=self.device)
+                for k in keys}
+
+    def policy(self, obs):
+        raise NotImplementedError("a single-seed agent acts on one observation at a time")
+
+    @torch.no_grad()
+    def state_value(self, obs):
+        """value(obs) of each member for obs [N, B, obs_dim] -> [N, B]; NotImplementedError
+        when the plug-in has no value() (the ToyEnv profile then says 'not applicable')."""
+        if not callable(getattr(self.PLAIN, "value", None)):
+            raise NotImplementedError(f"{self.PLAIN.__name__} has no value(obs)")
+        values = []
+        for j, (agent, rng) in enumerate(zip(self.plain, self.rngs)):
+            with rng:
+                values.append(torch.as_tensor(agent.value(obs[j])).reshape(-1).to(self.device))
+        return torch.stack(values)
+
+    # checkpoints: the plug-in's own state_dict() per member, and its random generators
+    def checkpoint_state(self):
+        return {"members": [agent.state_dict() for agent in self.plain],
+                "rng": [rng.state for rng in self.rngs]}
+
+    def restore_checkpoint_state(self, state):
+        for agent, saved in zip(self.plain, state["members"]):
+            agent.load_state_dict(saved)
+        for rng, saved in zip(self.rngs, state["rng"]):
+            rng.state = saved
