@@ -12,7 +12,6 @@ import torch
 from torch import nn
 
 from algorithms.base import per_member_mean
-from algorithms.ebp_diagnostics import kl_per_dim
 from algorithms.nets import Linear
 
 LOG_STD_MIN, LOG_STD_MAX = -4.0, 15.0  # BCQ's clamp of the encoder's log std
@@ -60,4 +59,4 @@ def recon_loss(recon, act):
 def kl_loss(mean, std):
     """Second term of Eq. (Rec): KL(N(mean, std^2) || N(0, I)) in BCQ's form
     -0.5 * (1 + log std^2 - mean^2 - std^2), mean over batch and latent dims, per member -> [N]."""
-    return kl_per_dim(mean, std).mean(dim=1)
+    return per_member_mean(-0.5 * (1 + torch.log(std.pow(2)) - mean.pow(2) - std.pow(2)))
