@@ -386,9 +386,10 @@ HALF_LINE_PANELS = {"anchor_beats_actor"}
 def mechanism_figure(diagnostics: pd.DataFrame, out_prefix, tasks, variants,
                      labels: dict | None = None, smooth_window: int = 1, ddof: int = STD_DDOF,
                      title: str | None = None) -> list[str]:
-    """EBP's mechanism diagnostics vs step: one row per diagnostic (MECHANISM_PANELS), one
-    column per task, one curve per variant (mean over seeds, band +-0.5 std). The first row is
-    the paper's claim in one number: above the zero line the anchor beats the actor."""
+    """EBP's mechanism diagnostics vs step: per task a block of panels, one per diagnostic
+    (MECHANISM_PANELS), the blocks side by side; one curve per variant (mean over seeds, band
+    +-0.5 std). The first panel is the paper's claim in one number: above the zero line the
+    anchor beats the actor."""
     notes = []
     frame = diagnostics if "variant" in diagnostics else diagnostics.assign(variant="")
     frame = _dedupe(frame[frame["variant"].isin(variants)], ["task", "variant", "seed", "step"],
@@ -397,16 +398,17 @@ def mechanism_figure(diagnostics: pd.DataFrame, out_prefix, tasks, variants,
         frame = frame.assign(q_gap=frame["q_cvae_max"] - frame["q_actor"])
     tasks, variants = list(tasks), list(variants)
     colors = _colors(variants)
-    ncols = max(len(tasks), 1)
-    fig, grid = plt.subplots(len(MECHANISM_PANELS), ncols, squeeze=False,
-                             figsize=(4.0 * ncols, 2.3 * len(MECHANISM_PANELS)))
+    # per task a block of MECHANISM_ROWS x 2 panels; the blocks side by side
+    nrows = math.ceil(len(MECHANISM_PANELS) / 2)
+    ncols = 2 * max(len(tasks), 1)
+    fig, grid = plt.subplots(nrows, ncols, squeeze=False, figsize=(3.6 * ncols, 2.5 * nrows))
     rows = []
     for j, task in enumerate(tasks or [""]):
         runs = frame[frame["task"] == task]
         for i, (column, ylabel) in enumerate(MECHANISM_PANELS):
-            ax = grid[i][j]
+            ax = grid[i // 2][2 * j + i % 2]
             if runs.empty or column not in runs.columns or runs[column].isna().all():
-                _empty_panel(ax, task if i == 0 else "", f"missing: {column}")
+                _empty_panel(ax, task if i < 2 else "", f"missing: {column}")
                 notes.append(f"{task or 'no tasks'}: no {column}")
                 continue
             for variant in variants:
@@ -422,7 +424,7 @@ def mechanism_figure(diagnostics: pd.DataFrame, out_prefix, tasks, variants,
                 ax.axhline(0.0, color="black", lw=0.8, ls="--")
             if column in HALF_LINE_PANELS:
                 ax.axhline(0.5, color="black", lw=0.8, ls=":")
-            if i == 0:
+            if i < 2:
                 ax.set_title(task, fontsize=10)
             ax.set_ylabel(ylabel, fontsize=7)
             ax.tick_params(labelsize=7)
@@ -439,7 +441,7 @@ def mechanism_figure(diagnostics: pd.DataFrame, out_prefix, tasks, variants,
                    ncol=min(len(handles), 4), fontsize=8, frameon=False)
     if title:
         fig.suptitle(title)
-    fig.tight_layout(rect=(0, 0.03 + 0.01 * math.ceil(len(handles) / 4), 1, 1))
+    fig.tight_layout(rect=(0, 0.06, 1, 1))
     data = (pd.concat(rows, ignore_index=True) if rows else
             pd.DataFrame(columns=["step", "mean", "std", "n_seeds", "task", "variant", "column"]))
     write_csv(f"{out_prefix}.csv",

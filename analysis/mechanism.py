@@ -139,3 +139,56 @@ def mechanism_table(diagnostics, tidy, out_prefix, labels=None, reps=2000, seed=
     lines += [r"\bottomrule", r"\end{tabular}"]
     write_text(f"{out_prefix}.tex", "\n".join(lines) + "\n")
     return summary
+
+
+# ------------------------------------------------------------------------------ snapshot
+def snapshot(results, out, reps=2000, seed=0):
+    """The mechanism study as it stands, from whatever runs exist under RESULTS/runs (finished
+    or still running; the tables say which): per experiment (the budget folder: 50k steps =
+    'mechanism', the start-1000 screening budget = 'screening') the mechanism table, the
+    mechanism and q_values figures, and a copy of every run's eval.csv, diagnostics.csv and
+    run.json under OUT/runs (small: commit them). The workflow builds the same tables once every
+    run has finished (config/mechanism.yaml); this is for a study still under way."""
+    import shutil
+
+    from . import figures
+    from .tidy import load_diagnostics, load_runs
+
+    results, out = Path(results), Path(out)
+    records = []
+    for run_dir in sorted(results.glob("runs/*/*/*/seed*")):
+        task, variant, budget = run_dir.parts[-4:-1]
+        if not (run_dir / "eval.csv").is_file():
+            continue
+        experiment = "screening" if "-start" in budget else "mechanism"
+        records.append({"experiment": experiment, "suite": "gym", "task": task,
+                        "variant": variant, "algo": "ebp", "seed": int(run_dir.name[4:]),
+                        "run_dir": str(run_dir)})
+        copy = out / "runs" / task / variant / budget / run_dir.name
+        copy.mkdir(parents=True, exist_ok=True)
+        for name in ("eval.csv", "diagnostics.csv", "run.json"):
+            if (run_dir / name).is_file():
+                shutil.copyfile(run_dir / name, copy / name)
+    tidy, diagnostics = load_runs(records), load_diagnostics(records)
+    for experiment in sorted({r["experiment"] for r in records}):
+        t = tidy[tidy["experiment"] == experiment]
+        d = diagnostics[diagnostics["experiment"] == experiment]
+        mechanism_table(d, t, out / f"{experiment}_mechanism", reps=reps, seed=seed)
+        variants = list(dict.fromkeys(t["variant"]))
+        tasks = list(dict.fromkeys(t["task"]))
+        figures.mechanism_figure(d, out / f"{experiment}_mechanism_figure", tasks, variants)
+        figures.q_value_evolution(d, out / f"{experiment}_q_values", tasks=tasks,
+                                  variant=variants[0] if "ebp" not in variants else "ebp")
+        figures.learning_curve_grid(t, out / f"{experiment}_learning_curves", tasks=tasks,
+                                    variants=variants)
+    return records
+
+
+if __name__ == "__main__":
+    import sys
+
+    if len(sys.argv) != 3:
+        sys.exit("usage: python -m analysis.mechanism RESULTS OUT (e.g. results/mechanism "
+                 "docs/ebp_mechanism)")
+    done = snapshot(sys.argv[1], sys.argv[2])
+    print(f"{len(done)} runs summarised into {sys.argv[2]}")
