@@ -357,15 +357,17 @@ def evaluate_claim(claim: Claim, inputs: Inputs, reps=2000, seed=0) -> dict:
     step = claim.step
     if step == "final":
         step = _final_step(inputs.tidy, variants, claim.tasks)
+    whole_run = claim.statistic in ("diagnostic_gap", "value_error_gap")
     row = {"id": claim.id, "claim": claim.words, "where": claim.where,
            "comparison": claim.comparison(), "statistic": claim.statistic,
-           "at_step": step_label(step) if step else "",
+           "at_step": ("whole run" if claim.statistic == "diagnostic_gap" else "end of run")
+           if whole_run else (step_label(step) if step else ""),
            "paper_step": step_label(claim.paper_step) if isinstance(claim.paper_step, int)
            else (claim.paper_step or ""),
            "paper_value": claim.paper_value if claim.paper_value is not None else "",
            "rule": claim.rule.text(UNITS.get(claim.statistic, "")),
            "value": np.nan, "ci_low": np.nan, "ci_high": np.nan}
-    if step is None and claim.statistic not in ("diagnostic_gap", "value_error_gap"):
+    if step is None and not whole_run:
         return {**row, "verdict": "not run",
                 "detail": "missing: " + "; ".join(f"{v}: no runs on {', '.join(claim.tasks)}"
                                                   for v in variants)}
@@ -379,8 +381,11 @@ def evaluate_claim(claim: Claim, inputs: Inputs, reps=2000, seed=0) -> dict:
             value, low, high, n = result
             results.append((claim.rule.verdict(low, high), value, low, high, n, a, b, tasks))
     if missing:
+        detail = "missing: " + "; ".join(dict.fromkeys(missing))
+        partial = _partial_evidence(claim, inputs, step, reps, seed)
         return {**row, "verdict": "not run",
-                "detail": "missing: " + "; ".join(dict.fromkeys(missing))}
+                "detail": detail + (f". Partial evidence, not a verdict: {partial}" if partial
+                                    else "")}
     verdicts = [r[0] for r in results]
     verdict = ("supported" if all(v == "supported" for v in verdicts) else
                "contradicted" if "contradicted" in verdicts else "inconclusive")
@@ -395,6 +400,24 @@ def evaluate_claim(claim: Claim, inputs: Inputs, reps=2000, seed=0) -> dict:
         detail = "weakest part shown; " + detail
     return {**row, "value": value, "ci_low": low, "ci_high": high, "verdict": verdict,
             "detail": detail}
+
+
+def _partial_evidence(claim, inputs, step, reps, seed):
+    """The statistic on the tasks that do have every run of a part, as text (or '')."""
+    texts = []
+    for a, b in claim.pairs:
+        tasks = [t for t in claim.tasks
+                 if not _part(claim, inputs, a, b, step, reps, seed, [t])[1]]
+        if not tasks:
+            continue
+        groups = [[t] for t in tasks] if claim.per_task else [tasks]
+        for group in groups:
+            result, _ = _part(claim, inputs, a, b, step, reps, seed, group)
+            if result:
+                value, low, high, n = result
+                texts.append(f"{a}{' vs ' + b if b else ''} on {'/'.join(group)} only: "
+                             f"{value:.3g} [{low:.3g}, {high:.3g}], {n} seeds")
+    return "; ".join(texts)
 
 
 def evaluate_claims(claims, inputs: Inputs, reps=2000, seed=0) -> pd.DataFrame:

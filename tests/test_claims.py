@@ -57,6 +57,13 @@ def test_clear_win_clear_loss_overlap_and_missing():
     assert row["verdict"] == "not run" and "y on A: no runs" in row["detail"]
 
 
+def test_missing_tasks_make_it_not_run_with_the_partial_evidence_named():
+    rows = tidy_rows("x", "A", {s: 100 + s for s in SEEDS}) + tidy_rows("y", "A", {s: s for s in SEEDS})
+    row = verdict(rows, tasks=["A", "B"])
+    assert row["verdict"] == "not run" and "x on B: no runs" in row["detail"]
+    assert "Partial evidence, not a verdict: x vs y on A only: 1 [1, 1], 5 seeds" in row["detail"]
+
+
 def test_a_run_short_of_the_claims_step_is_not_run():
     rows = tidy_rows("x", "A", {0: 1.0}) + tidy_rows("y", "A", {0: 0.0})
     row = verdict(rows, step=200000)

@@ -243,11 +243,12 @@ def test_paper_dag_builds_with_every_run_once(tmp_path):
 def test_smoke_dag_groups_seeds(tmp_path):
     """smoke.yaml trains both seeds of a run in one process: one job per (variant, task).
     gym 8 + pybullet 9 (with TD3 d=1) + dmc 8 + the 20 ablation variants that are not EBP's
-    or TD3's defaults (alpha 4, H 3, mu 3, decay 3, noise 6, KL 1) on HalfCheetah + ToyEnv 2."""
+    or TD3's defaults (alpha 4, H 3, mu 3, decay 3, noise 6, KL 1) on HalfCheetah + ToyEnv 2
+    + the plug-in example (TD3-LN) on the gym task."""
     result = snakemake("all", "-n", "--quiet", "rules",
                        f"--configfile={ROOT / 'config/smoke.yaml'}", workdir=tmp_path / "wd")
     assert result.returncode == 0, result.stderr[-3000:]
-    assert job_counts(result.stdout)["train"] == 8 + 9 + 8 + 20 + 2
+    assert job_counts(result.stdout)["train"] == 8 + 9 + 8 + 20 + 2 + 1
 
 
 # --------------------------------------------------------------------------- lint, files

@@ -155,14 +155,17 @@ class Plan:
 
     @staticmethod
     def _plugin_paths(paths):
-        """The config's `plugins:` folders (relative to the working directory), put on
+        """The config's `plugins:` folders (relative to the working directory, else to the
+        repository), put on
         sys.path here and on PYTHONPATH in every job, so a plug-in need not be installed."""
         out = []
         for path in paths:
             folder = Path(path).resolve()
+            if not folder.is_dir() and (REPO / path).is_dir():
+                folder = (REPO / path).resolve()  # e.g. the repository's own examples/
             if not folder.is_dir():
-                config_error(f"plugins: '{path}' is not a folder (paths are relative to the "
-                             f"working directory, {Path.cwd()})")
+                config_error(f"plugins: '{path}' is not a folder (relative to the working "
+                             f"directory, {Path.cwd()}, or to the repository)")
             out.append(str(folder))
             if str(folder) not in sys.path:
                 sys.path.insert(0, str(folder))

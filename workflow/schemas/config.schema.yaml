@@ -32,7 +32,7 @@ properties:
   plugins:
     description: >
       folders holding plug-in algorithms (docs/own_algorithm.md), relative to the working
-      directory; put on sys.path and on every job's PYTHONPATH, so a variant's
+      directory (else to the repository); put on sys.path and on every job's PYTHONPATH, so a variant's
       `algo: package.module:Class` need not be installed
     type: array
     items: {type: string}
