@@ -273,6 +273,9 @@ def toy_value_profile(values, out_prefix, variants=None, labels: dict | None = N
         if sub.empty:
             notes.append(f"missing: {display_name(variant, labels)}")
             continue
+        if sub["value"].isna().all():  # a plug-in without value(obs)
+            notes.append(f"{display_name(variant, labels)}: not applicable (no value(obs))")
+            continue
         g = sub.groupby("s")["value"]
         stats = pd.DataFrame({"mean": g.mean(), "std": g.std(ddof=ddof).fillna(0.0),
                               "n_seeds": g.count()}).reset_index()

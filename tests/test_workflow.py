@@ -310,3 +310,30 @@ def test_a_docs_or_analysis_change_never_retrains_a_finished_run(tmp_path):
         os.utime(path)
     dry = snakemake("tables", "-n", "--quiet", "rules", f"--configfile={config}", workdir=workdir)
     assert dry.returncode == 0 and "train" not in job_counts(dry.stdout), dry.stdout
+
+
+def test_a_plugin_from_outside_the_repository_runs_through_the_workflow(tmp_path):
+    """`plugins:` names a folder the repository does not know; the plug-in trains, and shows in
+    the results table, the hyperparameter table and as a probability-of-improvement target."""
+    workdir = tmp_path / "wd"
+    (workdir / "my_algos").mkdir(parents=True)
+    shutil.copyfile(ROOT / "examples" / "td3_layernorm.py", workdir / "my_algos" / "my_ln.py")
+    cfg = {"plugins": ["my_algos"],
+           "analysis": {"target": ["ln", "td3"], "poi_reps": 50},
+           "variants": {"td3": {"algo": "td3"}, "ln": {"algo": "my_ln:TD3LayerNorm"}},
+           "train": {"seeds_per_job": 2,
+                     "set": {"hidden": 16, "batch_size": 8, "eval_episodes": 1}},
+           "experiments": {"e": {"variants": ["td3", "ln"], "tasks": ["InvertedPendulum-v5"],
+                                 "seeds": [0, 1],
+                                 "budget": {"steps": 120, "eval_every": 60, "start_steps": 50},
+                                 "tables": ["results"],
+                                 "figures": ["probability_of_improvement"]}}}
+    config = tmp_path / "config.yaml"
+    config.write_text(yaml.safe_dump(cfg))
+    done = snakemake("all", "--cores", "2", f"--configfile={config}", workdir=workdir)
+    assert done.returncode == 0, (done.stdout + done.stderr)[-3000:]
+    results = workdir / "results"
+    assert "TD3-LN" in (results / "tables" / "e_results.md").read_text()
+    assert "TD3-LN" in (results / "tables" / "hyperparameters.md").read_text()
+    poi = (results / "figures" / "probability_of_improvement.csv").read_text()
+    assert "gym,ln,td3," in poi and "gym,td3,ln," in poi
