@@ -10,7 +10,10 @@ raises: an empty panel says what it lacks.
 - `q_value_evolution`: Fig. results_process (q_cvae_max, q_cvae_mean, q_actor vs step);
 - `mechanism_figure`: EBP's mechanism diagnostics (support spread, anchor vs actor, latent KL);
 - `probability_of_improvement_figure`, `aggregate_metrics_figure`,
-  `performance_profile_figure`: the rliable analysis (Fig. three_envs) per suite.
+  `performance_profile_figure`: the rliable analysis (Fig. three_envs) per suite;
+- `sample_efficiency_figure`: rliable's IQM-vs-step curves per suite (not in the paper).
+
+Colours and line styles come from analysis.style: one style per variant in every figure.
 
 Curves: mean over seeds with a band of +-0.5 std (the paper's "half a standard deviation"),
 std with ddof = analysis.tables.STD_DDOF; optional smoothing is a centred moving average over
@@ -33,6 +36,7 @@ import pandas as pd  # noqa: E402
 from .io import save_figure, write_csv  # noqa: E402
 from .names import SUITE_ORDER, algo_sort_key, display_name, suite_display  # noqa: E402
 from .reference import load_reference_scores, reference_for  # noqa: E402
+from .style import style_of  # noqa: E402
 from .tables import STD_DDOF  # noqa: E402
 from .tidy import with_defaults  # noqa: E402
 
@@ -104,20 +108,10 @@ def _note_box(ax, lines):
                 bbox=dict(boxstyle="round", facecolor="white", alpha=0.8, edgecolor="0.7"))
 
 
-# Fixed colours for the paper's algorithms (EBP in red, as the method under study); other
-# names take the remaining colours in order.
-ALGO_COLORS = {"ddpg": "tab:blue", "td3": "tab:orange", "sac": "tab:green", "bac": "tab:purple",
-               "alh": "tab:brown", "nnpg": "tab:pink", "ebp_ddpg": "tab:olive", "ebp": "tab:red"}
-OTHER_COLORS = ["tab:red", "tab:blue", "tab:orange", "tab:green", "tab:purple", "tab:brown",
-                "tab:pink", "tab:gray", "tab:olive", "tab:cyan", "black", "gold", "navy", "lime"]
-
-
 def _colors(names):
-    """Colour per name: the paper's algorithms fixed when they all are; else in order."""
-    names = list(names)
-    if names and all(n in ALGO_COLORS for n in names):
-        return {n: ALGO_COLORS[n] for n in names}
-    return {n: OTHER_COLORS[i % len(OTHER_COLORS)] for i, n in enumerate(names)}
+    """Colour per name: analysis.style's stable rule (the same name, the same colour in every
+    figure, whatever else is drawn beside it)."""
+    return {n: style_of(n).color for n in names}
 
 
 def _steps_axis(ax):
@@ -177,7 +171,8 @@ def _curve_grid(tidy, out_prefix, tasks, variants, smooth_window, ncols, labels,
                 missing.append(display_name(variant, labels) + " (no finite returns)")
                 continue
             x, m, s = stats["step"], stats["mean"], stats["std"]
-            ax.plot(x, m, color=colors[variant], lw=1.3, label=display_name(variant, labels))
+            ax.plot(x, m, color=colors[variant], ls=style_of(variant).linestyle, lw=1.3,
+                    label=display_name(variant, labels))
             ax.fill_between(x, m - BAND * s, m + BAND * s, color=colors[variant], alpha=0.2,
                             lw=0)
             diverged = sorted(set(sub.loc[sub["diverged"].astype(bool), "seed"]))
@@ -332,7 +327,7 @@ def q_value_evolution(diagnostics: pd.DataFrame, out_prefix, tasks=ABLATION_TASK
     frame = _dedupe(frame, ["task", "seed", "step"], notes)
     tasks = list(tasks)
     fig, axes = _grid(len(tasks), len(tasks) or 1)
-    colors = _colors(list(columns))
+    colors = dict(zip(columns, ("#d62728", "#ff9896", "#1f77b4")))  # max, mean, actor
     rows = []
     for ax, task in zip(axes, tasks):
         runs = frame[frame["task"] == task]
@@ -419,7 +414,8 @@ def mechanism_figure(diagnostics: pd.DataFrame, out_prefix, tasks, variants,
                 if stats.empty:
                     continue
                 x, m, sd = stats["step"], stats["mean"], stats["std"]
-                ax.plot(x, m, color=colors[variant], lw=1.2, label=display_name(variant, labels))
+                ax.plot(x, m, color=colors[variant], ls=style_of(variant).linestyle, lw=1.2,
+                        label=display_name(variant, labels))
                 ax.fill_between(x, m - BAND * sd, m + BAND * sd, color=colors[variant],
                                 alpha=0.2, lw=0)
                 rows.append(stats.assign(task=task, variant=variant, column=column))
@@ -536,7 +532,13 @@ def _suites(scores, suites):
         sorted(set(scores["suite"]) - set(SUITE_ORDER)) if suites is None else list(suites)
 
 
+TRUST_RUNS = 5  # below this many runs per task a bootstrap interval is not to be trusted
+
+
 def _interval_panel(ax, names, values, lows, highs, xlabel, color_of, ref_line=None):
+    """One row per name: the interval as a bar, the point estimate as a black diamond (always
+    visible, also when the interval has zero width, e.g. [1, 1]), and a tick marking a zero-width
+    interval."""
     y = np.arange(len(names))[::-1]
     for yi, name, v, lo, hi in zip(y, names, values, lows, highs):
         if not np.isfinite(v):
@@ -544,7 +546,9 @@ def _interval_panel(ax, names, values, lows, highs, xlabel, color_of, ref_line=N
                     transform=ax.get_yaxis_transform())
             continue
         ax.barh(yi, hi - lo, left=lo, height=0.6, color=color_of(name), alpha=0.75)
-        ax.plot([v, v], [yi - 0.3, yi + 0.3], color="k", lw=1.2)
+        if np.isclose(hi, lo):
+            ax.plot([lo, lo], [yi - 0.3, yi + 0.3], color=color_of(name), lw=3)
+        ax.plot([v], [yi], marker="D", color="k", ms=4, zorder=3)
     ax.set_yticks(y)
     ax.set_yticklabels(names, fontsize=8)
     ax.set_xlabel(xlabel, fontsize=8)
@@ -552,6 +556,19 @@ def _interval_panel(ax, names, values, lows, highs, xlabel, color_of, ref_line=N
     ax.grid(axis="x", alpha=0.3)
     if ref_line is not None:
         ax.axvline(ref_line, color="0.4", ls="--", lw=0.8)
+
+
+def _evidence_note(ax, n_tasks, runs_per_task):
+    """What stands behind a panel, on its face: tasks, runs per task, and a warning below
+    TRUST_RUNS runs per task."""
+    runs = sorted(set(int(r) for r in runs_per_task if r))
+    text = f"{n_tasks} task(s); runs per task: {', '.join(map(str, runs)) or '0'}"
+    low = bool(runs) and min(runs) < TRUST_RUNS
+    if low:
+        text += f"\n< {TRUST_RUNS} runs per task: intervals not to be trusted"
+    ax.text(0.99, 0.01, text, transform=ax.transAxes, ha="right", va="bottom", fontsize=6,
+            color="#b22222" if low else "0.35",
+            bbox=dict(boxstyle="round", facecolor="white", alpha=0.85, edgecolor="0.8"))
 
 
 def _suite_panels(suites):
@@ -630,10 +647,13 @@ def _poi_panel(ax, s, suite, target, baselines, reps, seed, labels, notes):
                    n_runs_baseline=ny, note="; ".join(n for n in (note_x, note_y) if n))
         rows.append(row)
         values.append(p), lows.append(float(lo)), highs.append(float(hi))
-    _interval_panel(ax, [display_name(b, labels) for b in names], values, lows, highs,
-                    f"P({display_name(target, labels)} > Y)", lambda _: "tab:blue",
-                    ref_line=0.5)
-    ax.set_xlim(0, 1)
+    by_label = {display_name(b, labels): style_of(b).color for b in names}
+    _interval_panel(ax, list(by_label), values, lows, highs,
+                    f"P({display_name(target, labels)} > Y)", by_label.get, ref_line=0.5)
+    ax.set_xlim(-0.05, 1.05)
+    done = [r for r in rows if "probability" in r]
+    _evidence_note(ax, max((r["n_tasks"] for r in done), default=0),
+                   [min(r["n_runs_target"], r["n_runs_baseline"]) for r in done])
     ax.set_title(suite_display(suite), fontsize=10)
     return rows
 
@@ -707,6 +727,7 @@ def aggregate_metrics_figure(tidy: pd.DataFrame, reference_scores, out_prefix, v
             _interval_panel(ax, list(by_label), vals, lows, highs, "normalised score",
                             by_label.get)
             ax.set_title(f"{suite_display(suite)}: {metric}", fontsize=9)
+            _evidence_note(ax, len(tasks), [results[v][2] for v in names if v in results])
             for v in names:
                 if v in results:
                     p, ci, n, note = results[v]
@@ -721,6 +742,103 @@ def aggregate_metrics_figure(tidy: pd.DataFrame, reference_scores, out_prefix, v
         notes.append("no suites with runs")
     columns = ["suite", "variant", "metric", "value", "ci_low", "ci_high", "n_tasks", "n_runs",
                "tasks", "reps", "seed", "note"]
+    return _finish(fig, out_prefix, pd.DataFrame(rows, columns=columns), notes)
+
+
+SAMPLE_EFFICIENCY_POINTS = 20  # at most this many evaluation steps per curve (evenly spaced)
+
+
+def sample_efficiency_scores(tidy: pd.DataFrame, reference_scores, variants, tasks,
+                             max_points: int = SAMPLE_EFFICIENCY_POINTS):
+    """(steps, {variant: (runs x tasks x steps) normalised returns}, notes): the evaluation steps
+    every run of every variant on every task has (at most max_points of them, evenly spaced),
+    each task's runs cut to the variant's smallest seed count over the tasks."""
+    reference = load_reference_scores(reference_scores)
+    notes, common = [], None
+    frame = tidy[tidy["variant"].isin(variants) & tidy["task"].isin(tasks)]
+    for _, run in frame.groupby(["variant", "task", "seed"]):
+        steps = set(run.loc[np.isfinite(run["return"].astype(float)), "step"].astype(int))
+        common = steps if common is None else common & steps
+    steps = sorted(common or [])
+    if len(steps) > max_points:
+        steps = [steps[int(round(i))] for i in np.linspace(0, len(steps) - 1, max_points)]
+    out = {}
+    for v in variants:
+        sub = frame[frame["variant"] == v]
+        per_task = []
+        for task in tasks:
+            ref = reference_for(task, reference)
+            runs = sub[sub["task"] == task]
+            if ref is None or runs.empty:
+                per_task = None
+                notes.append(f"{v} on {task}: {'no reference score' if ref is None else 'no runs'}")
+                break
+            wide = runs.pivot_table(index="seed", columns="step", values="return")
+            per_task.append((wide[steps].to_numpy(float) - ref[0]) / (ref[1] - ref[0]))
+        if per_task is None or not steps:
+            continue
+        n = min(len(m) for m in per_task)
+        out[v] = np.stack([m[:n] for m in per_task], axis=1)  # runs x tasks x steps
+    return steps, out, notes
+
+
+def sample_efficiency_figure(tidy: pd.DataFrame, reference_scores, out_prefix, variants=None,
+                             suites=None, reps: int = AGGREGATE_REPS, seed: int = 0,
+                             labels: dict | None = None) -> list[str]:
+    """rliable's sample-efficiency curves: per suite, the IQM over runs and tasks of the
+    normalised return (tables/paper/reference_scores.csv) at each evaluation step, with
+    stratified-bootstrap 95% intervals (`reps`, np.random.seed(seed) before each call). Drawn
+    with rliable's plot_utils.plot_sample_efficiency_curve, coloured by analysis.style. Per
+    suite the tasks every variant has runs on. CSV: suite, variant, step, iqm, ci_low, ci_high,
+    n_tasks, n_runs, reps, seed."""
+    from rliable import library as rly
+    from rliable import metrics, plot_utils
+
+    notes, rows = [], []
+    tidy = with_defaults(tidy)
+    suites = _suites(tidy, suites)
+    fig, axes = _suite_panels(suites)
+    for ax, suite in zip(axes, suites):
+        s = tidy[tidy["suite"] == suite]
+        names = sorted(set(s["variant"]), key=algo_sort_key) if variants is None \
+            else [v for v in variants if v in set(s["variant"])]
+        tasks = sorted(set.intersection(*[set(s.loc[s["variant"] == v, "task"]) for v in names])) \
+            if names else []
+        steps, scores, why = sample_efficiency_scores(s, reference_scores, names, tasks)
+        notes += [f"{suite}: {w}" for w in why]
+        if not scores or not steps:
+            _empty_panel(ax, suite_display(suite), "no common tasks, steps or reference scores")
+            notes.append(f"{suite}: no sample-efficiency curve")
+            continue
+        points, intervals, runs = {}, {}, []
+        for v, m in scores.items():
+            def iqm_per_step(x):
+                return np.array([metrics.aggregate_iqm(x[..., j]) for j in range(x.shape[-1])])
+            np.random.seed(seed)
+            point, ci = rly.get_interval_estimates({v: m}, iqm_per_step, reps=reps,
+                                                   confidence_interval_size=CONFIDENCE)
+            label = display_name(v, labels)
+            points[label], intervals[label] = np.asarray(point[v]), np.asarray(ci[v])
+            runs.append(m.shape[0])
+            for j, step in enumerate(steps):
+                rows.append(dict(suite=suite, variant=v, step=step, iqm=float(points[label][j]),
+                                 ci_low=float(intervals[label][0][j]),
+                                 ci_high=float(intervals[label][1][j]), n_tasks=len(tasks),
+                                 n_runs=m.shape[0], reps=reps, seed=seed))
+        colors = {display_name(v, labels): style_of(v).color for v in scores}
+        plot_utils.plot_sample_efficiency_curve(
+            np.asarray(steps), points, intervals, algorithms=list(points), colors=colors,
+            xlabel="environment steps", ylabel="IQM normalised score", ax=ax, labelsize=8,
+            ticklabelsize=7, marker=".", linewidth=1.3)
+        _steps_axis(ax)
+        ax.set_title(suite_display(suite), fontsize=10)
+        ax.legend(fontsize=7, loc="upper left")
+        _evidence_note(ax, len(tasks), runs)
+    if not suites:
+        _empty_panel(axes[0], "", "no runs")
+        notes.append("no suites with runs")
+    columns = ["suite", "variant", "step", "iqm", "ci_low", "ci_high", "n_tasks", "n_runs",
+               "reps", "seed"]
     return _finish(fig, out_prefix, pd.DataFrame(rows, columns=columns), notes)
 
 
@@ -751,13 +869,16 @@ def performance_profile_figure(tidy: pd.DataFrame, reference_scores, out_prefix,
         grid = np.asarray(taus, float) if taus is not None else np.linspace(
             min(0.0, float(vals.min())), max(1.0, float(vals.max())), 101)
         colors = _colors(names)
+        runs = []
         for v in present:
             m, n, note = score_matrix(s, v, tasks, "normalised")
+            runs.append(n)
             np.random.seed(seed)
             profile, cis = rly.create_performance_profile({v: m}, grid, reps=reps,
                                                           confidence_interval_size=CONFIDENCE)
             prof, ci = np.asarray(profile[v], float), np.asarray(cis[v], float)
-            ax.plot(grid, prof, color=colors[v], lw=1.3, label=display_name(v, labels))
+            ax.plot(grid, prof, color=colors[v], ls=style_of(v).linestyle, lw=1.3,
+                    label=display_name(v, labels))
             ax.fill_between(grid, ci[0], ci[1], color=colors[v], alpha=0.2, lw=0)
             rows.append(pd.DataFrame(dict(suite=suite, variant=v, tau=grid, fraction=prof,
                                           ci_low=ci[0], ci_high=ci[1], n_tasks=len(tasks),
@@ -766,7 +887,8 @@ def performance_profile_figure(tidy: pd.DataFrame, reference_scores, out_prefix,
         ax.set_xlabel(r"normalised score $\tau$", fontsize=8)
         ax.set_ylabel(r"fraction of runs with score $> \tau$", fontsize=8)
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7)
+        ax.legend(fontsize=7, loc="upper right")
+        _evidence_note(ax, len(tasks), runs)
     if not suites:
         _empty_panel(axes[0], "", "no runs")
         notes.append("no suites with runs")

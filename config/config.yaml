@@ -60,7 +60,7 @@ experiments:
     seeds: &seeds [0, 1]
     budget: &budget {steps: 10000, eval_every: 2500, start_steps: 1000}
     tables: [results, results_vs_paper]
-    figures: [learning_curves, probability_of_improvement, aggregate_metrics, performance_profiles]
+    figures: [learning_curves, probability_of_improvement, aggregate_metrics, performance_profiles, sample_efficiency]
     results_steps: [5000, 10000]
     paper_results: tables/paper/gym_results.csv
   pybullet:
@@ -69,14 +69,14 @@ experiments:
     tasks: [HalfCheetahBulletEnv-v0]
     seeds: *seeds
     budget: *budget
-    figures: [learning_curves, probability_of_improvement, aggregate_metrics, performance_profiles]
+    figures: [learning_curves, probability_of_improvement, aggregate_metrics, performance_profiles, sample_efficiency]
   dmc:
     description: DMControl, 10k steps
     variants: [ddpg, td3, sac, bac, alh, nnpg, ebp_ddpg, ebp]
     tasks: [cartpole-swingup]
     seeds: *seeds
     budget: *budget
-    figures: [learning_curves, probability_of_improvement, aggregate_metrics, performance_profiles]
+    figures: [learning_curves, probability_of_improvement, aggregate_metrics, performance_profiles, sample_efficiency]
   alpha:
     description: Q-guided coefficient alpha, 10k steps
     variants: [ebp-alpha0.05, ebp, ebp-cvae, td3]

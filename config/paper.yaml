@@ -67,7 +67,7 @@ experiments:
     seeds: &seeds [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]
     budget: &budget {steps: 2000000, eval_every: 5000}
     tables: [results, results_vs_paper]
-    figures: [learning_curves, probability_of_improvement, aggregate_metrics, performance_profiles]
+    figures: [learning_curves, probability_of_improvement, aggregate_metrics, performance_profiles, sample_efficiency]
     results_steps: [200000, 1000000, 2000000]
     paper_results: tables/paper/gym_results.csv
   pybullet:
@@ -76,14 +76,14 @@ experiments:
     tasks: [HalfCheetahBulletEnv-v0, AntBulletEnv-v0, HopperBulletEnv-v0, Walker2DBulletEnv-v0]
     seeds: *seeds
     budget: *budget
-    figures: [learning_curves, probability_of_improvement, aggregate_metrics, performance_profiles]
+    figures: [learning_curves, probability_of_improvement, aggregate_metrics, performance_profiles, sample_efficiency]
   dmc:
     description: DMControl (Fig. Over_results_dmc)
     variants: [ddpg, td3, sac, bac, alh, nnpg, ebp_ddpg, ebp]
     tasks: [cartpole-swingup, reacher-easy, cheetah-run, walker-walk, reacher-hard, walker-run, hopper-hop, hopper-stand]
     seeds: *seeds
     budget: *budget
-    figures: [learning_curves, probability_of_improvement, aggregate_metrics, performance_profiles]
+    figures: [learning_curves, probability_of_improvement, aggregate_metrics, performance_profiles, sample_efficiency]
   alpha:
     description: Q-guided coefficient alpha and EBP w/ CVAE (Fig. ab_qcave)
     variants: [ebp-alpha0.05, ebp-alpha0.09, ebp, ebp-alpha0.13, ebp-cvae, td3]

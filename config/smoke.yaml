@@ -68,7 +68,7 @@ experiments:
     seeds: [0, 1]
     budget: &budget {steps: 300, eval_every: 150, start_steps: 100}
     tables: [results, results_vs_paper]
-    figures: [learning_curves, probability_of_improvement, aggregate_metrics, performance_profiles]
+    figures: [learning_curves, probability_of_improvement, aggregate_metrics, performance_profiles, sample_efficiency]
     results_steps: [150, 300]
     paper_results: tables/paper/gym_results.csv
   pybullet:
@@ -77,14 +77,14 @@ experiments:
     tasks: [HalfCheetahBulletEnv-v0]
     seeds: [0, 1]
     budget: *budget
-    figures: [learning_curves, probability_of_improvement, aggregate_metrics, performance_profiles]
+    figures: [learning_curves, probability_of_improvement, aggregate_metrics, performance_profiles, sample_efficiency]
   dmc:
     description: DMControl (smoke)
     variants: [ddpg, td3, sac, bac, alh, nnpg, ebp_ddpg, ebp]
     tasks: [cartpole-swingup]
     seeds: [0, 1]
     budget: *budget
-    figures: [learning_curves, probability_of_improvement, aggregate_metrics, performance_profiles]
+    figures: [learning_curves, probability_of_improvement, aggregate_metrics, performance_profiles, sample_efficiency]
   alpha:
     description: Q-guided coefficient alpha (smoke)
     variants: [ebp-alpha0.05, ebp-alpha0.09, ebp, ebp-alpha0.13, ebp-cvae, td3]

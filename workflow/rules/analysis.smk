@@ -284,3 +284,22 @@ rule figure_performance_profiles:
         ENV
     script:
         "../scripts/figure_pooled.py"
+
+
+rule figure_sample_efficiency:
+    input:
+        tidy=pooled_tidy("sample_efficiency"),
+        reference=REFERENCE_SCORES,
+    output:
+        multiext(f"{RESULTS}/figures/sample_efficiency", ".pdf", ".png", ".csv"),
+    params:
+        prefix=output_prefix,
+        kind="sample_efficiency",
+        labels=PLAN.labels(PLAN.pool("sample_efficiency")),
+        analysis=PLAN.analysis,
+    log:
+        f"{RESULTS}/logs/figures/sample_efficiency.log",
+    conda:
+        ENV
+    script:
+        "../scripts/figure_pooled.py"

@@ -54,6 +54,7 @@ POOLED_FIGURE_KINDS = {
     "probability_of_improvement": "rliable P(target > baseline), one panel per suite",
     "aggregate_metrics": "rliable median / IQM / mean of normalised scores per suite",
     "performance_profiles": "rliable score distributions per suite",
+    "sample_efficiency": "rliable IQM of normalised scores vs step with 95% CIs, per suite",
 }
 TABLE_EXT = ["md", "tex", "csv"]
 FIGURE_EXT = ["pdf", "png", "csv"]
@@ -144,7 +145,7 @@ class Plan:
         self.analysis = {"smooth_window": 1, "last_k": 1, "target": "ebp", "poi_reps": 2000,
                          "aggregate_reps": 50000, "profile_reps": 2000, "seed": 0,
                          "reference_scores": "tables/paper/reference_scores.csv",
-                         "hyperparameter_labels": {}, **cfg.get("analysis", {})}
+                         "hyperparameter_labels": {}, "styles": {}, **cfg.get("analysis", {})}
         self.k = int(self.train["seeds_per_job"])
         # names first (cheap), then hyperparameters (imports the algorithms, i.e. torch)
         self._check_variant_names()
@@ -615,4 +616,5 @@ FIGURE_PARAMS = dict(
     labels=experiment_labels,
     title=experiment_value("description"),
     smooth_window=PLAN.analysis["smooth_window"],
+    styles=PLAN.analysis["styles"],
 )

@@ -132,6 +132,18 @@ properties:
         description: the paper's claims and their verdict rules (the claims table, docs/claims.md)
         type: string
         default: tables/paper/claims.yaml
+      styles:
+        description: >
+          fixed styles for names (variants, plug-ins, outside curves) in every figure:
+          name -> {color, linestyle}; others follow analysis/style.py's stable rule
+        type: object
+        additionalProperties:
+          type: object
+          additionalProperties: false
+          properties:
+            color: {type: string}
+            linestyle: {type: string}
+        default: {}
       hyperparameter_labels:
         $ref: "#/$defs/labels"
         default: {}
@@ -205,7 +217,7 @@ properties:
         figures:
           description: >
             kinds: learning_curves, ablation, toy_profile, q_values, mechanism (per experiment);
-            probability_of_improvement, aggregate_metrics, performance_profiles (pooled over
+            probability_of_improvement, aggregate_metrics, performance_profiles, sample_efficiency (pooled over
             every experiment that lists them)
           type: array
           uniqueItems: true

@@ -11,9 +11,11 @@ log = setup(snakemake)  # noqa: F821
 import pandas as pd  # noqa: E402
 
 from analysis import figures  # noqa: E402
+from analysis.style import set_overrides  # noqa: E402
 
 p = snakemake.params  # noqa: F821
 inp = snakemake.input  # noqa: F821
+set_overrides(dict(p.styles))
 labels, title = dict(p.labels), (p.title or None)
 variants = list(p.variants)
 tasks = [t for t in p.tasks]
