@@ -253,10 +253,15 @@ def results_table(tidy: pd.DataFrame, steps, variants, tasks, out_prefix, paper_
                  f"{r.diff:+.{decimals}f}",
                  f"{100 * r.rel_diff:+.1f}%" if np.isfinite(r.rel_diff) else "n/a"]
                 for r in vs.itertuples()]
-        text = markdown_table(["Task", "Step", "Variant", "Ours", "Paper", "Ours - paper",
-                               "Relative"], rows)
-        if vs.empty:
-            text += "\nNo (task, step, variant) is in both our results and the paper's table.\n"
+        if vs.empty:  # a note, not an empty table: which steps each side has
+            paper = load_paper_results(paper_ref)
+            paper_steps = ", ".join(step_label(x) for x in sorted(set(paper["step"])))
+            ours = ", ".join(step_label(x) for x in steps)
+            text = (f"No (task, step, variant) is in both our results and the paper's table: "
+                    f"the paper reports steps {paper_steps}, this table steps {ours}.\n")
+        else:
+            text = markdown_table(["Task", "Step", "Variant", "Ours", "Paper", "Ours - paper",
+                                   "Relative"], rows)
         write_text(prefix + "_vs_paper.md", text)
         cells.attrs["vs_paper"] = vs
     return cells

@@ -109,3 +109,14 @@ def test_sample_efficiency_without_common_steps_says_so(tmp_path):
     frame = frame[~((frame["variant"] == "ebp") & (frame["step"] == 0))]
     notes = figures.sample_efficiency_figure(frame, REF, tmp_path / "se", reps=20)
     assert any("no sample-efficiency curve" in n for n in notes)
+
+
+def test_a_vs_paper_table_without_common_steps_is_a_note_naming_both(tmp_path):
+    from analysis import tables
+
+    frame = tidy(variants=("ebp",), tasks=("HalfCheetah-v5",))
+    tables.results_table(frame, [5000, 10000], ["ebp"], ["HalfCheetah-v5"], tmp_path / "r",
+                         paper_ref="tables/paper/gym_results.csv")
+    text = (tmp_path / "r_vs_paper.md").read_text()
+    assert "|" not in text  # no empty table
+    assert "the paper reports steps 200K, 1M, 2M, this table steps 5K, 10K" in text
