@@ -316,7 +316,8 @@ def runtime_measurements(records_or_runjsons, benchmark_files=None, problems=Non
             "peak_rss_mb": _number_or_nan(run.get("peak_rss_mb")),
             "peak_gpu_mb": _number_or_nan(run.get("peak_gpu_mb")),
             "device": str(run.get("device", "")), "status": str(run.get("status", "")),
-            "members": len(members), "task": str(run.get("task", ""))})
+            "members": len(members), "task": str(run.get("task", "")),
+            "widths": measured_at(hp)})
     per_variant = {}
     for (variant, _, _), members in procs.items():
         m = pd.DataFrame(members)
@@ -326,7 +327,8 @@ def runtime_measurements(records_or_runjsons, benchmark_files=None, problems=Non
             "peak_rss_mb": m["peak_rss_mb"].max(), "peak_gpu_mb": m["peak_gpu_mb"].max(),
             "device": ",".join(sorted(set(m["device"]))), "members": int(m["members"].iloc[0]),
             "unfinished": int((m["status"] != "finished").sum()),
-            "task": ",".join(sorted(set(m["task"])))})
+            "task": ",".join(sorted(set(m["task"]))),
+            "widths": "; ".join(sorted(set(m["widths"])))})
     bench = {}
     for variant, paths in (benchmark_files or {}).items():
         paths = [paths] if isinstance(paths, (str, Path)) else list(paths)
@@ -354,6 +356,7 @@ def runtime_measurements(records_or_runjsons, benchmark_files=None, problems=Non
                 "processes": len(p), "members_per_process": int(p["members"].max()),
                 "unfinished_runs": int(p["unfinished"].sum()),
                 "device": ",".join(sorted(set(p["device"]))),
+                "measured_at": "; ".join(sorted(set(p["widths"]))),
                 "steps_done": float(p["steps_done"].mean()),
                 "wall_h": float(p["wall_s"].mean() / 3600),
                 "steps_per_s": float(steps_per_s.mean()),
@@ -371,10 +374,28 @@ def runtime_measurements(records_or_runjsons, benchmark_files=None, problems=Non
                 row["benchmark_max_rss_mb"] = float(b["max_rss"].max())
         rows.append(row)
     columns = ["variant", "task", "processes", "members_per_process", "unfinished_runs", "device",
+               "measured_at",
                "steps_done", "wall_h", "benchmark_wall_h", "steps_per_s",
                "projected_h_from_steps", "updates_per_s", "projected_update_h_from_updates",
                "peak_mem_mb", "peak_mem_kind", "benchmark_max_rss_mb"]
     return pd.DataFrame(rows, columns=columns)
+
+
+# the paper's widths (Table all_hyper): hidden 256 (BAC 512), Q-CVAE 750, batch 256 (BAC 512)
+PAPER_WIDTHS = {"hidden": 256, "cvae_hidden": 750, "batch_size": 256}
+PAPER_WIDTHS_BAC = {"hidden": 512, "batch_size": 512}
+
+
+def measured_at(hp: dict) -> str:
+    """'hidden 64, cvae_hidden 64, batch 128 (not the paper's)' from a run's hyperparameters:
+    the widths and batch a runtime was measured at, flagged when they are not the paper's."""
+    keys = [k for k in ("hidden", "cvae_hidden", "batch_size") if k in hp]
+    if not keys:
+        return "?"
+    paper = PAPER_WIDTHS_BAC if hp.get("bee_lambda") is not None else PAPER_WIDTHS
+    text = ", ".join(f"{'batch' if k == 'batch_size' else k} {hp[k]}" for k in keys)
+    same = all(hp[k] == paper.get(k, hp[k]) for k in keys)
+    return text + ("" if same else " (not the paper's)")
 
 
 def runtime_table(records_or_runjsons, benchmark_files, out_prefix, paper_ref,
@@ -412,6 +433,7 @@ def runtime_table(records_or_runjsons, benchmark_files, out_prefix, paper_ref,
     spec = [
         ("Device", lambda r: str(r.get("device", "")) or "-"),
         ("Seeds per process", lambda r: _int_or_dash(r.get("members_per_process"))),
+        ("Measured at (widths, batch)", lambda r: str(r.get("measured_at") or "-")),
         ("Steps done", lambda r: _int_or_dash(r.get("steps_done"))),
         ("Wall-clock (run.json) [h]", lambda r: _float_or_dash(r.get("wall_h"), 2)),
         ("Wall-clock (snakemake benchmark) [h]",
@@ -428,7 +450,9 @@ def runtime_table(records_or_runjsons, benchmark_files, out_prefix, paper_ref,
     records = table.to_dict("records")
     header = ["Quantity"] + [display_name(r["variant"], labels) for r in records]
     rows = [[name] + [fn(r) for r in records] for name, fn in spec]
-    note = (f"\nProjected rows are extrapolations to {projection_steps} steps, not measurements. "
+    note = (f"\nProjected rows are extrapolations to {projection_steps} steps, not measurements, "
+            "at the widths and batch they were measured at (row 'Measured at'; a projection "
+            "from runs narrower than the paper's understates the paper's cost). "
             "A process trains 'Seeds per process' seeds at once; its wall-clock covers all of "
             "them. Peak memory is the GPU peak (torch max allocated) where a GPU was used, "
             "else the process's peak RSS, marked 'RSS (CPU)'.\n")

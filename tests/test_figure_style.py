@@ -120,3 +120,14 @@ def test_a_vs_paper_table_without_common_steps_is_a_note_naming_both(tmp_path):
     text = (tmp_path / "r_vs_paper.md").read_text()
     assert "|" not in text  # no empty table
     assert "the paper reports steps 200K, 1M, 2M, this table steps 5K, 10K" in text
+
+
+def test_runtimes_say_the_widths_they_were_measured_at():
+    from analysis.tables import measured_at
+
+    assert measured_at({"hidden": 64, "cvae_hidden": 64, "batch_size": 128}) == \
+        "hidden 64, cvae_hidden 64, batch 128 (not the paper's)"
+    assert measured_at({"hidden": 256, "cvae_hidden": 750, "batch_size": 256}) == \
+        "hidden 256, cvae_hidden 750, batch 256"
+    assert measured_at({"hidden": 512, "batch_size": 512, "bee_lambda": 0.5}) == \
+        "hidden 512, batch 512"
