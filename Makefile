@@ -6,7 +6,7 @@ STAMP := $(VENV)/.installed
 FIND_LINKS := $(if $(wildcard /opt/wheels),--find-links /opt/wheels,)
 CORES ?= 2
 
-.PHONY: test tables figures all smoke lint
+.PHONY: test tables figures all smoke lint report
 
 $(STAMP): environment.lock
 	test -x $(PY) || python3 -m venv $(VENV)
@@ -18,6 +18,9 @@ test: $(STAMP)
 
 tables figures all: $(STAMP)
 	$(VENV)/bin/snakemake --cores $(CORES) $@
+
+report: $(STAMP)   # one HTML page of whatever exists under the config's results folder
+	$(VENV)/bin/snakemake --cores 1 report --forcerun report
 
 smoke: $(STAMP)
 	$(VENV)/bin/snakemake all --cores $(CORES) --configfile config/smoke.yaml

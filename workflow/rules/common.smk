@@ -452,6 +452,24 @@ class Plan:
                 out += [f"{base}/{kind}.{x}" for x in FIGURE_EXT]
         return out
 
+    def report_layout(self):
+        """The report's sections: per experiment its tables and figures (path prefixes), then
+        the pooled figures and the config-wide tables, in the config's order."""
+        tables, figures = f"{self.root}/tables", f"{self.root}/figures"
+        out = {}
+        for e, spec in self.experiments.items():
+            out[e] = {"description": spec["description"],
+                      "tables": [f"{tables}/{e}_{k}" for k in spec["tables"]],
+                      "figures": [f"{figures}/{e}_{k}" for k in spec["figures"]
+                                  if k in FIGURE_KINDS]}
+        pooled = [f"{figures}/{k}" for k in POOLED_FIGURE_KINDS if self.pool(k)]
+        if pooled:
+            out["pooled"] = {"description": "rliable figures pooled over the experiments that "
+                             "list them, one panel per suite", "tables": [], "figures": pooled}
+        out["all experiments"] = {"description": "", "figures": [],
+                                  "tables": [f"{tables}/claims", f"{tables}/hyperparameters"]}
+        return out
+
     def tidy_outputs(self):
         return [f for e in self.experiments for f in self.tidy_files(e)]
 

@@ -1,5 +1,6 @@
-# Targets: `all` (the default), `tables`, `figures`, and `check_outputs` (every table and
-# figure file of `all` exists and is non-empty; run it after `all`).
+# Targets: `all` (the default), `tables`, `figures`, `check_outputs` (every table and
+# figure file of `all` exists and is non-empty; run it after `all`), and `report` (one HTML page
+# of whatever tables and figures exist, the missing ones marked; run it after the others).
 
 
 localrules:
@@ -7,6 +8,7 @@ localrules:
     tables,
     figures,
     check_outputs,
+    report,
 
 
 rule all:
@@ -37,3 +39,21 @@ rule check_outputs:
         ENV
     script:
         "../scripts/check_outputs.py"
+
+
+# No inputs on purpose: the page shows what exists now and marks the rest missing, so building
+# it never (re)trains or redraws anything. Rebuild it with --forcerun report (make report).
+rule report:
+    output:
+        f"{RESULTS}/report/index.html",
+    params:
+        layout=PLAN.report_layout(),
+        results=RESULTS,
+        config=config,
+        captions=repo_path("tables/paper/captions.yaml"),
+    log:
+        f"{RESULTS}/logs/report.log",
+    conda:
+        ENV
+    script:
+        "../scripts/report.py"
