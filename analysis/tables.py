@@ -398,9 +398,31 @@ def measured_at(hp: dict) -> str:
     return text + ("" if same else " (not the paper's)")
 
 
+def paper_width_projection(table: pd.DataFrame, speeds_path, projection_steps) -> pd.Series:
+    """Hours of `projection_steps` steps' updates at the paper's widths, from the measured update
+    speeds of benchmarks/update_speed.py (benchmarks/measured/update_speed_halfcheetah.json:
+    paper widths, HalfCheetah shapes, one CPU thread), for each variant that is a built-in
+    algorithm; the paper's start_steps are not updates."""
+    from algorithms import registry
+
+    try:
+        results = json.loads(Path(speeds_path).read_text())["results"]
+    except (OSError, ValueError, KeyError):
+        return pd.Series(math.nan, index=table.index)
+    out = []
+    for variant in table["variant"]:
+        speed = results.get(variant, {}).get("updates_per_s_cpu")
+        if not speed or variant not in registry.ALGORITHMS:
+            out.append(math.nan)
+            continue
+        start = registry.defaults(variant)["start_steps"][0]
+        out.append((projection_steps - start) / speed / 3600)
+    return pd.Series(out, index=table.index)
+
+
 def runtime_table(records_or_runjsons, benchmark_files, out_prefix, paper_ref,
                   projection_steps: int = PROJECTION_STEPS, labels: dict | None = None,
-                  problems: list | None = None) -> pd.DataFrame:
+                  problems: list | None = None, paper_width_speeds=None) -> pd.DataFrame:
     """The paper's runtime/memory table (Table tab:consumer_time) for our runs, the paper's
     numbers beside ours.
 
@@ -426,6 +448,9 @@ def runtime_table(records_or_runjsons, benchmark_files, out_prefix, paper_ref,
     else:
         table["paper_gpu_mb"] = math.nan
         table["paper_runtime_h"] = math.nan
+    table["projected_update_h_paper_widths"] = (
+        paper_width_projection(table, paper_width_speeds, projection_steps)
+        if paper_width_speeds is not None and len(table) else math.nan)
     prefix = str(out_prefix)
     write_csv(prefix + ".csv", table)
 
@@ -442,6 +467,9 @@ def runtime_table(records_or_runjsons, benchmark_files, out_prefix, paper_ref,
          lambda r: _float_or_dash(r.get("projected_h_from_steps"), 1)),
         (f"Projected {proj} updates only, from updates/s [h]",
          lambda r: _float_or_dash(r.get("projected_update_h_from_updates"), 1)),
+        (f"Projected {proj} updates at the paper's widths, from the measured benchmark "
+         "(1 CPU thread) [h]",
+         lambda r: _float_or_dash(r.get("projected_update_h_paper_widths"), 1)),
         ("Peak memory [MB]", lambda r: _mem(r)),
         ("Benchmark max RSS [MB]", lambda r: _float_or_dash(r.get("benchmark_max_rss_mb"), 0)),
         ("Paper: GPU [MB] (RTX 3090)", lambda r: _float_or_dash(r.get("paper_gpu_mb"), 0)),

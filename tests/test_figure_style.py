@@ -131,3 +131,17 @@ def test_runtimes_say_the_widths_they_were_measured_at():
         "hidden 256, cvae_hidden 750, batch 256"
     assert measured_at({"hidden": 512, "batch_size": 512, "bee_lambda": 0.5}) == \
         "hidden 512, batch 512"
+
+
+def test_paper_width_projection_from_the_measured_benchmark(tmp_path):
+    import json
+
+    from analysis.tables import paper_width_projection
+
+    speeds = tmp_path / "speeds.json"
+    speeds.write_text(json.dumps({"results": {"td3": {"updates_per_s_cpu": 100.0}}}))
+    table = pd.DataFrame({"variant": ["td3", "ebp", "td3-d1"]})
+    hours = paper_width_projection(table, speeds, 2_000_000)
+    # TD3 starts updating after its 25k random steps: (2e6 - 25e3) / 100 per s / 3600
+    assert hours[0] == pytest.approx((2_000_000 - 25_000) / 100 / 3600)
+    assert np.isnan(hours[1]) and np.isnan(hours[2])  # no measurement / not a built-in

@@ -134,6 +134,7 @@ rule table_runtime:
         records=tidy_records,
         benchmarks=experiment_benchmarks,
         paper=runtime_paper,
+        paper_width_speeds=repo_path("benchmarks/measured/update_speed_halfcheetah.json"),
         labels=experiment_labels,
     log:
         f"{RESULTS}/logs/tables/{{experiment}}_runtime.log",

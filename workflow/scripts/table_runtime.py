@@ -12,5 +12,5 @@ from analysis.tables import runtime_table  # noqa: E402
 p = snakemake.params  # noqa: F821
 problems = []
 runtime_table(list(p.records), dict(p.benchmarks), p.prefix, p.paper, labels=dict(p.labels),
-              problems=problems)
+              problems=problems, paper_width_speeds=p.paper_width_speeds)
 report_notes(log, problems, "runtime table")
