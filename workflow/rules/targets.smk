@@ -48,7 +48,7 @@ rule report:
         f"{RESULTS}/report/index.html",
     params:
         layout=PLAN.report_layout(),
-        results=RESULTS,
+        results=lambda wildcards, output: str(Path(output[0]).parents[1]),
         config=config,
         captions=repo_path("tables/paper/captions.yaml"),
     log:
