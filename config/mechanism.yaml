@@ -5,9 +5,10 @@
 #   .venv/bin/snakemake --cores 2 all --configfile config/mechanism.yaml
 #
 # Cost on this 2-core CPU (~65 ms per EBP update at HalfCheetah's dimensions, ~73 at Ant's):
-#   full:      2 tasks x 3 seeds x 50k steps (start 1e4: 40k updates)  ~ 46 min per seed-run
+#   full:      2 readings x 2 tasks x 3 seeds x 50k steps (start 1e4: 40k updates)
+#              ~ 46 min per seed-run, more with H_Q on the prior z (one more decoder pass)
 #   screening: 6 readings x 2 seeds x 20k steps (start 1000: 19k updates) ~ 21 min per seed-run
-# About 9 core-hours in all; every train job checkpoints every 5000 steps, so a stopped workflow
+# About 14-16 core-hours in all; every train job checkpoints every 5000 steps, so a stopped workflow
 # loses at most 5000 steps per job (rerun the same command with --rerun-incomplete).
 
 results: results/mechanism
@@ -39,7 +40,8 @@ variants:
 experiments:
   mechanism:
     description: EBP's Q-CVAE vs the actor, paper widths, 50k steps (start 1e4)
-    variants: [ebp]
+    # ebp-zprior: the most promising reading of the screening (docs/ebp_mechanism.md)
+    variants: [ebp, ebp-zprior]
     tasks: [HalfCheetah-v5, Ant-v5]
     seeds: [0, 1, 2]
     budget: {steps: 50000, eval_every: 5000}
