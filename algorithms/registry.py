@@ -29,6 +29,9 @@ LOOP_HYPERPARAMS = {
                       ">= 1"),
     "reward_noise": (0.0, "rate p of Gaussian N(0, 0.01^2) training-reward noise (0.01: every 100 steps)",
                      "[0, 1]"),
+    "update_start": ("start_steps", "first update: once start_steps random steps are done (the "
+                     "paper's Table), or once the buffer holds one batch (the SAC/BAC reference "
+                     "code; random actions still until start_steps)", ("start_steps", "batch")),
     "checkpoint_every": (50_000, "checkpoint into DIR/checkpoint every this many steps (0: only on "
                                  "SIGTERM/SIGINT); see docs/checkpoint.md", ">= 0"),
     "keep_checkpoint": (False,

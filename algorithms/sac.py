@@ -39,6 +39,9 @@ HYPERPARAMS = {
     "target_entropy_scale": (1.0, "target entropy = -target_entropy_scale * |A| (SAC: -|A|)",
                              "(-inf, inf)"),
     "init_alpha": (1.0, "initial temperature alpha (softlearning: log_alpha starts at 0)", "> 0"),
+    "log_prob_scale_term": (True, "log pi(a) includes -sum log(action scale) of a = scale * tanh(u)"
+                            " (pranz24, BAC's code); false: the density in [-1, 1] (SB3, "
+                            "softlearning)"),
 }
 
 
@@ -47,14 +50,19 @@ def tanh_log_det(u):
     return 2.0 * (LOG_2 - u - F.softplus(-2.0 * u))
 
 
-def squashed_log_prob(u, mean, log_std, scale):
+def squashed_log_prob(u, mean, log_std, scale, scale_term=True):
     """log pi(a) of a = scale * tanh(u) + bias, u ~ N(mean, exp(log_std)^2) per dimension.
 
     u, mean, log_std [..., A], scale [A] -> [..., 1]: the Gaussian density of u, minus the
-    log-Jacobian of the tanh, log(1 - tanh(u)^2), and of the scaling, log(scale), summed over A."""
+    log-Jacobian of the tanh, log(1 - tanh(u)^2), and of the scaling, log(scale), summed over A.
+    scale_term=False leaves the last out: the density of tanh(u) in [-1, 1] (SB3, softlearning),
+    the log_prob_scale_term reading of docs/sac_bac.md."""
     z = (u - mean) * torch.exp(-log_std)
     gaussian = -0.5 * z ** 2 - log_std - HALF_LOG_2PI
-    return (gaussian - tanh_log_det(u) - torch.log(scale)).sum(dim=-1, keepdim=True)
+    per_dim = gaussian - tanh_log_det(u)
+    if scale_term:
+        per_dim = per_dim - torch.log(scale)
+    return per_dim.sum(dim=-1, keepdim=True)
 
 
 class GaussianActor(nn.Module):
@@ -67,6 +75,7 @@ class GaussianActor(nn.Module):
         self.net, self.act_dim = net, act_dim
         self.register_buffer("scale", action_scale)
         self.register_buffer("bias", action_bias)
+        self.scale_term = True  # log pi includes -sum log(scale) (hp log_prob_scale_term)
 
     def forward(self, obs):
         mean, log_std = self.net(obs).split(self.act_dim, dim=-1)
@@ -82,7 +91,7 @@ class GaussianActor(nn.Module):
         mean, log_std = self(obs)
         u = mean + torch.exp(log_std) * noise
         action = self.scale * torch.tanh(u) + self.bias
-        return action, squashed_log_prob(u, mean, log_std, self.scale)
+        return action, squashed_log_prob(u, mean, log_std, self.scale, self.scale_term)
 
 
 class Temperature(nn.Module):
@@ -119,6 +128,7 @@ class SAC(Agent):
     def __init__(self, obs_dim, act_dim, action_low, action_high, seeds, hp, device):
         super().__init__(obs_dim, act_dim, action_low, action_high, seeds, hp, device)
         networks = self.build_networks()
+        self.actor.scale_term = bool(hp.get("log_prob_scale_term", True))
         init_xavier_from_seeds(networks, self.seeds)
         for network in networks:
             network.to(self.device)

@@ -186,14 +186,21 @@ def run_config(algo, task, seeds, hp) -> dict:
 
 
 def config_difference(saved: dict, current: dict):
-    """A short description of the first difference between two run_config()s, or None."""
+    """A short description of the first difference between two run_config()s, or None. A key
+    that one side lacks counts as its registry default there: a switch added to the registry
+    later, whose default is the old behaviour, does not make older runs another configuration."""
     for key in ("algo", "task", "seeds"):
         if saved.get(key) != current[key]:
             return f"{key} is {saved.get(key)} there, {current[key]} now"
+    try:
+        defaults = {k: v[0] for k, v in registry.defaults(current["algo"]).items()}
+    except registry.ConfigError:
+        defaults = {}
     old, new = saved.get("hyperparams", {}), current["hyperparams"]
     for key in sorted(set(old) | set(new)):
-        if old.get(key, "<unset>") != new.get(key, "<unset>"):
-            was, now = old.get(key, "<unset>"), new.get(key, "<unset>")
+        was = old.get(key, defaults.get(key, "<unset>"))
+        now = new.get(key, defaults.get(key, "<unset>"))
+        if was != now:
             return f"hyperparameter '{key}' is {was} there, {now} now"
     return None
 
@@ -458,6 +465,9 @@ class _Run:
             self.evaluation(self.step)
         hp, device, agent, buffer = self.hp, self.device, self.agent, self.buffer
         train_envs, n = self.train_envs, self.members
+        # the first update: after start_steps (the paper), or once the buffer holds a batch
+        first_update = hp["start_steps"] if loop_setting(hp, "update_start") == "start_steps" \
+            else hp["batch_size"] - 1
         for t in range(self.step, self.steps):
             obs = self.obs
             if t < hp["start_steps"]:
@@ -481,7 +491,7 @@ class _Run:
             if finished.any():
                 self.ctx = agent.reset_context(self.ctx, torch.as_tensor(finished, device=device))
 
-            if t >= hp["start_steps"]:
+            if t >= first_update:
                 tick = time.perf_counter()
                 batch = buffer.sample(hp["batch_size"])
                 if t + 1 == self.nan_step:  # test hook: poison member 0's rewards
