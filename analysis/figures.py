@@ -559,16 +559,14 @@ def _interval_panel(ax, names, values, lows, highs, xlabel, color_of, ref_line=N
 
 
 def _evidence_note(ax, n_tasks, runs_per_task):
-    """What stands behind a panel, on its face: tasks, runs per task, and a warning below
-    TRUST_RUNS runs per task."""
+    """What stands behind a panel, on its face, as a second line of its title (never over the
+    data): tasks, runs per task, and a red warning below TRUST_RUNS runs per task."""
     runs = sorted(set(int(r) for r in runs_per_task if r))
     text = f"{n_tasks} task(s); runs per task: {', '.join(map(str, runs)) or '0'}"
     low = bool(runs) and min(runs) < TRUST_RUNS
     if low:
         text += f"\n< {TRUST_RUNS} runs per task: intervals not to be trusted"
-    ax.text(0.99, 0.01, text, transform=ax.transAxes, ha="right", va="bottom", fontsize=6,
-            color="#b22222" if low else "0.35",
-            bbox=dict(boxstyle="round", facecolor="white", alpha=0.85, edgecolor="0.8"))
+    ax.set_title(f"{ax.get_title()}\n{text}", fontsize=7.5, color="#b22222" if low else "black")
 
 
 def _suite_panels(suites):
@@ -651,10 +649,10 @@ def _poi_panel(ax, s, suite, target, baselines, reps, seed, labels, notes):
     _interval_panel(ax, list(by_label), values, lows, highs,
                     f"P({display_name(target, labels)} > Y)", by_label.get, ref_line=0.5)
     ax.set_xlim(-0.05, 1.05)
+    ax.set_title(suite_display(suite), fontsize=10)
     done = [r for r in rows if "probability" in r]
     _evidence_note(ax, max((r["n_tasks"] for r in done), default=0),
                    [min(r["n_runs_target"], r["n_runs_baseline"]) for r in done])
-    ax.set_title(suite_display(suite), fontsize=10)
     return rows
 
 

@@ -74,9 +74,10 @@ def test_a_zero_width_interval_still_shows_its_point_and_the_evidence(tmp_path):
     assert len(markers) == 1 and list(markers[0].get_xdata()) == [1.0]
     ticks = [line for line in ax.get_lines() if line.get_linewidth() == 3]
     assert ticks, "the zero-width interval gets a tick"
+    ax.set_title("Gym")
     figures._evidence_note(ax, 2, [2, 2])
-    texts = " ".join(t.get_text() for t in ax.texts)
-    assert "2 task(s); runs per task: 2" in texts and "not to be trusted" in texts
+    title = ax.get_title()
+    assert title.startswith("Gym\n2 task(s); runs per task: 2\n") and "not to be trusted" in title
     plt.close(fig)
 
 
