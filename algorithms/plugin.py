@@ -25,6 +25,7 @@ import numpy as np
 import torch
 
 from algorithms.base import Agent
+from algorithms.checkpoint import global_rng_state, set_global_rng_state
 
 SINGLE_SEED_METHODS = ("act", "train_step", "state_dict", "load_state_dict")
 LOOP_READS = ("start_steps", "batch_size")  # the loop's own keys that an algorithm declares
@@ -110,19 +111,9 @@ class MemberRandomness:
         self.state = self._get()
         self._set(outer)
 
-    @staticmethod
-    def _get():
-        return {"torch": torch.get_rng_state(), "numpy": np.random.get_state(),
-                "python": random.getstate(),
-                "cuda": torch.cuda.get_rng_state_all() if torch.cuda.is_available() else None}
-
-    @staticmethod
-    def _set(state):
-        torch.set_rng_state(state["torch"])
-        np.random.set_state(state["numpy"])
-        random.setstate(state["python"])
-        if state["cuda"] is not None and torch.cuda.is_available():
-            torch.cuda.set_rng_state_all(state["cuda"])
+    # the process-wide generators, as a checkpoint saves and restores them
+    _get = staticmethod(global_rng_state)
+    _set = staticmethod(set_global_rng_state)
 
     def __enter__(self):
         self._outer = self._get()
