@@ -56,7 +56,12 @@ def recon_loss(recon, act):
     return per_member_mean((recon - act) ** 2)
 
 
+def kl_elementwise(mean, std):
+    """KL(N(mean, std^2) || N(0, 1)) per element in BCQ's form -0.5 (1 + log std^2 - mean^2 -
+    std^2): [N, B, latent]."""
+    return -0.5 * (1 + torch.log(std.pow(2)) - mean.pow(2) - std.pow(2))
+
+
 def kl_loss(mean, std):
-    """Second term of Eq. (Rec): KL(N(mean, std^2) || N(0, I)) in BCQ's form
-    -0.5 * (1 + log std^2 - mean^2 - std^2), mean over batch and latent dims, per member -> [N]."""
-    return per_member_mean(-0.5 * (1 + torch.log(std.pow(2)) - mean.pow(2) - std.pow(2)))
+    """Second term of Eq. (Rec): the KL averaged over batch and latent dims, per member -> [N]."""
+    return per_member_mean(kl_elementwise(mean, std))

@@ -17,7 +17,7 @@ import torch.nn.functional as F
 
 from algorithms import ebp_diagnostics as mech
 from algorithms.base import per_member_mean
-from algorithms.cvae import QCVAE, kl_loss, recon_loss
+from algorithms.cvae import QCVAE, kl_elementwise, recon_loss
 from algorithms.ddpg import HYPERPARAMS as DDPG_HYPERPARAMS
 from algorithms.nets import adam, init_members_from_seeds
 from algorithms.td3 import HYPERPARAMS as TD3_HYPERPARAMS
@@ -120,8 +120,9 @@ class EBP(TD3):
         eps = self.randn(obs.shape[1], self.cvae.latent_dim)
         recon, mean, std, _ = self.cvae(obs, act, eps)
         rec = recon_loss(recon, act)                                   # Eq. Rec, first term
-        kl = kl_loss(mean, std)                                        # Eq. Rec, KL term
-        kl_dims = mech.kl_per_dim(mean.detach(), std.detach())         # [N, latent], diagnostic
+        kl_elem = kl_elementwise(mean, std)                            # [N, B, latent]
+        kl = per_member_mean(kl_elem)                                  # Eq. Rec, KL term
+        kl_dims = kl_elem.detach().mean(dim=1)                         # [N, latent], diagnostic
         if self.hp["cvae_q_z"] == "prior" and self.hp["alpha"] != 0:
             # the other reading: H_Q scores the decoder's sampling path, the anchor's own
             scored = self.cvae.decode(obs, self.prior_z(obs.shape[1]))

@@ -5,6 +5,8 @@ Pure functions of tensors the update already holds (the anchor pass and the CVAE
 cost no extra network pass. Each returns one value per member, shape [N]."""
 import torch
 
+from algorithms.cvae import kl_elementwise
+
 # A latent dimension counts as active when its KL to the prior, averaged over the batch, is above
 # this many nats: the usual posterior-collapse threshold (a dimension the decoder can ignore
 # carries ~0 nats; 0.01 nats is far below what a used dimension carries).
@@ -35,8 +37,7 @@ def anchor_actor_distance(anchor, pi):
 def kl_per_dim(mean, std):
     """KL(N(mean, std^2) || N(0, 1)) of each latent dimension, averaged over the batch:
     [N, B, L] -> [N, L]. Its mean over L is Eq. (Rec)'s KL term (algorithms/cvae.kl_loss)."""
-    elementwise = -0.5 * (1 + torch.log(std.pow(2)) - mean.pow(2) - std.pow(2))
-    return elementwise.mean(dim=1)
+    return kl_elementwise(mean, std).mean(dim=1)
 
 
 def kl_summary(kl_dims, threshold=KL_ACTIVE_THRESHOLD):
