@@ -10,6 +10,7 @@ says otherwise; a cell uses the evaluation at exactly the requested step, never 
 """
 from __future__ import annotations
 
+import io
 import json
 import logging
 import math
@@ -19,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .io import write_csv, write_text
+from .io import read_bytes, write_csv, write_text
 from .names import PAPER_TASK_IDS, algo_sort_key, display_name, parse_step_label, step_label
 from .tidy import RunFileError, read_run_json, with_defaults
 
@@ -139,7 +140,11 @@ def results_cells(tidy: pd.DataFrame, steps, variants, tasks, ddof: int = STD_DD
                     row.append(dict(task=task, step=step, variant=variant, mean=math.nan,
                                     std=math.nan, n_seeds=0, note="missing", cell="missing"))
                     continue
-                mean, std, n, note, partial = _cell_stats(runs, step, ddof, expected_seeds)
+                # outside curves (analysis/curves.py) have their own seeds, not the config's
+                outside = "source" in runs and runs["source"].astype(str).str.startswith(
+                    "curves:").all()
+                mean, std, n, note, partial = _cell_stats(runs, step, ddof,
+                                                          () if outside else expected_seeds)
                 if n == 0:
                     cell = note
                 else:
@@ -271,7 +276,7 @@ def results_table(tidy: pd.DataFrame, steps, variants, tasks, out_prefix, paper_
 def read_benchmark_tsv(path) -> pd.DataFrame:
     """A snakemake benchmark file (tab-separated: s, h:m:s, max_rss [MiB], ...; 'NA' or '-'
     where not measured)."""
-    frame = pd.read_csv(path, sep="\t", na_values=["NA", "-"])
+    frame = pd.read_csv(io.BytesIO(read_bytes(path)), sep="\t", na_values=["NA", "-"])
     if "s" not in frame.columns:
         raise RunFileError(f"{path}: not a snakemake benchmark file (no 's' column)")
     if frame.empty:

@@ -12,6 +12,7 @@ kept and flagged (column ``diverged``).
 from __future__ import annotations
 
 import csv
+import io
 import json
 import logging
 import math
@@ -19,7 +20,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from .io import write_text
+from .io import is_file, read_bytes, write_text
 
 log = logging.getLogger(__name__)
 
@@ -27,7 +28,7 @@ RECORD_KEYS = ["experiment", "suite", "task", "variant", "algo", "seed"]
 EVAL_REQUIRED = ["step", "return_mean"]
 STATUSES = ("running", "finished", "diverged", "failed")
 TIDY_COLUMNS = RECORD_KEYS + ["step", "return", "return_std", "wall_s", "status", "diverged",
-                              "budget", "run_dir", "diverged_at"]
+                              "budget", "run_dir", "diverged_at", "source", "commit"]
 
 
 class RunFileError(Exception):
@@ -41,6 +42,10 @@ def _check_record(record) -> dict:
     out = {k: record[k] for k in RECORD_KEYS}
     out["seed"] = int(out["seed"])
     out["run_dir"] = Path(record["run_dir"])
+    # where the run came from (local, a bundle, docs/results.md) and, for a longer run standing
+    # in for a shorter one (import_longer_budgets), the step it is cut at
+    out["source"] = str(record.get("source", "local"))
+    out["max_step"] = record.get("max_step")
     return out
 
 
@@ -58,11 +63,10 @@ def read_strict_csv(path: Path, required: list[str], allow_empty: bool = False) 
     columns must be numbers (other columns: numbers or, if allow_empty, empty = NaN).
     Raises RunFileError with a one-line message otherwise."""
     path = Path(path)
-    if not path.is_file():
+    if not is_file(path):
         raise RunFileError(f"{path}: file is missing")
     try:
-        with open(path, newline="") as f:
-            rows = list(csv.reader(f))
+        rows = list(csv.reader(io.StringIO(read_bytes(path).decode(), newline="")))
     except (OSError, UnicodeDecodeError, csv.Error) as err:
         raise RunFileError(f"{path}: unreadable ({err})") from None
     if not rows:
@@ -98,11 +102,10 @@ def read_strict_csv(path: Path, required: list[str], allow_empty: bool = False) 
 
 def read_run_json(path: Path) -> dict:
     path = Path(path)
-    if not path.is_file():
+    if not is_file(path):
         raise RunFileError(f"{path}: file is missing")
     try:
-        with open(path) as f:
-            data = json.load(f)
+        data = json.loads(read_bytes(path).decode())
     except (OSError, UnicodeDecodeError) as err:
         raise RunFileError(f"{path}: unreadable ({err})") from None
     except json.JSONDecodeError as err:
@@ -148,7 +151,25 @@ def _readable_runs(records, filename, required, problems):
         except RunFileError as err:
             _report(problems, f"SKIPPED {err}")
             continue
+        if rec["max_step"] is not None:
+            table, meta = _cut_at(table, meta, int(rec["max_step"]))
         yield rec, meta, table
+
+
+def _cut_at(table, meta, max_step):
+    """A longer run standing in for a shorter one: its rows up to max_step, its budget
+    max_step, and its status as it was at max_step (finished when it got there)."""
+    run = meta["run"]
+    divergence = run.get("divergence") if isinstance(run.get("divergence"), dict) else {}
+    status = meta["status"]
+    if status in ("diverged", "failed", "running"):
+        reached = status != "diverged" and (run.get("steps_done") or 0) >= max_step
+        if (status == "diverged" and divergence.get("step", math.inf) > max_step) or reached:
+            status = "finished"
+    if status == "finished" and meta["status"] == "diverged":
+        run = {k: v for k, v in run.items() if k != "divergence"}
+    return (table[table["step"] <= max_step].reset_index(drop=True),
+            {**meta, "status": status, "budget": max_step, "run": run})
 
 
 def load_runs(records, problems: list | None = None) -> pd.DataFrame:
@@ -175,6 +196,8 @@ def load_runs(records, problems: list | None = None) -> pd.DataFrame:
         run = meta["run"]
         divergence = run.get("divergence") if isinstance(run.get("divergence"), dict) else {}
         frame["diverged_at"] = divergence.get("step", math.nan)
+        frame["source"] = rec["source"]
+        frame["commit"] = str(run.get("git_commit") or "unknown")
         if meta["status"] == "diverged":
             _report(problems, f"DIVERGED {rec['run_dir']}: at step {divergence.get('step', '?')}"
                               f" ({divergence.get('quantity', 'not finite')}); kept and flagged")

@@ -9,7 +9,8 @@ wildcard_constraints:
 
 rule tidy:
     input:
-        tidy_inputs,
+        runs=tidy_inputs,
+        curves=tidy_curve_files,
     output:
         runs=f"{RESULTS}/tidy/{{experiment}}.csv",
         diagnostics=f"{RESULTS}/tidy/{{experiment}}_diagnostics.csv",
@@ -17,6 +18,8 @@ rule tidy:
         problems=f"{RESULTS}/tidy/{{experiment}}_problems.txt",
     params:
         records=tidy_records,
+        curves=tidy_curves,
+        tasks=experiment_value("tasks"),
     log:
         f"{RESULTS}/logs/tidy/{{experiment}}.log",
     conda:
@@ -91,7 +94,7 @@ rule table_results:
     params:
         prefix=output_prefix,
         steps=experiment_value("results_steps"),
-        variants=experiment_value("variants"),
+        variants=experiment_value("analysis_variants"),
         tasks=experiment_value("tasks"),
         seeds=experiment_value("seeds"),
         labels=experiment_labels,
@@ -112,7 +115,7 @@ rule table_results_vs_paper:
     params:
         prefix=results_prefix,
         steps=experiment_value("results_steps"),
-        variants=experiment_value("variants"),
+        variants=experiment_value("analysis_variants"),
         tasks=experiment_value("tasks"),
         seeds=experiment_value("seeds"),
         labels=experiment_labels,

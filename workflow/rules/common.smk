@@ -18,6 +18,7 @@ if str(REPO) not in sys.path:
 
 import envs  # noqa: E402
 from algorithms import registry  # noqa: E402
+from analysis.io import split_bundle_path  # noqa: E402
 
 
 def _use_conda():
@@ -147,12 +148,15 @@ class Plan:
                          "reference_scores": "tables/paper/reference_scores.csv",
                          "hyperparameter_labels": {}, "styles": {}, **cfg.get("analysis", {})}
         self.k = int(self.train["seeds_per_job"])
+        self.sources, self.bundles, self.curves = {}, [], {}  # filled by _load_imports / _curves
         # names first (cheap), then hyperparameters (imports the algorithms, i.e. torch)
         self._check_variant_names()
         self._check_experiments()
         self._check_variants()
         self._build_runs()
         self._check_pools()
+        self._load_imports()
+        self._load_curves()
 
     @staticmethod
     def _plugin_paths(paths):
@@ -229,6 +233,8 @@ class Plan:
     def label(self, variant, experiment=None):
         if experiment is not None and variant in self.experiments[experiment]["labels"]:
             return self.experiments[experiment]["labels"][variant]
+        if variant not in self.variants:
+            return self.curve_label(variant)
         v = self.variants[variant]
         if v["label"]:
             return v["label"]
@@ -241,7 +247,7 @@ class Plan:
     def labels(self, experiments):
         out = {}
         for e in experiments:
-            for v in self.experiments[e]["variants"]:
+            for v in self.experiments[e]["analysis_variants"]:
                 out.setdefault(v, self.label(v, e))
         return out
 
@@ -385,13 +391,104 @@ class Plan:
             canon = self.canonical[v]
             for task in e["tasks"]:
                 for s in e["seeds"]:
-                    out.append({"experiment": experiment, "suite": envs.suite_of(task),
-                                "task": task, "variant": v, "algo": self.variants[v]["algo"],
-                                "seed": s, "run_dir": self.seed_dirs[(task, canon, tag, s)]})
+                    record = {"experiment": experiment, "suite": envs.suite_of(task),
+                              "task": task, "variant": v, "algo": self.variants[v]["algo"],
+                              "seed": s, "run_dir": self.seed_dirs[(task, canon, tag, s)],
+                              "source": "local"}
+                    source = self.sources.get((task, canon, tag, s))
+                    if source is not None and source.kind == "bundle":
+                        record.update(run_dir=source.run.location, source=source.label)
+                        if source.max_step is not None:
+                            record["max_step"] = source.max_step
+                    out.append(record)
         return out
 
     def run_files(self, experiment, names=("eval.csv", "diagnostics.csv", "run.json")):
-        return sorted({f"{r['run_dir']}/{n}" for r in self.records(experiment) for n in names})
+        """The files the analysis of an experiment reads: a local run's files, or the bundle
+        that holds the run (read in place)."""
+        out = set()
+        for r in self.records(experiment):
+            inside = split_bundle_path(r["run_dir"])
+            if inside:
+                out.add(inside[0])
+            else:
+                out.update(f"{r['run_dir']}/{n}" for n in names)
+        return sorted(out)
+
+    # -- runs from bundles (analysis/bundle.py, docs/results.md)
+    def _load_imports(self):
+        """Open and check every bundle of `imports`, then decide for each planned run whether
+        a source (the local folder or a bundle) already holds it: those never train."""
+        from analysis.bundle import BundleError, PlannedRun, check_variants, choose_sources
+        from analysis.bundle import open_bundle
+
+        self.sources, self.bundles = {}, []
+        paths = list(self.cfg.get("imports") or [])
+        prefer = list(self.cfg.get("import_prefer") or [])
+        for name in prefer:
+            if name != "local" and name not in paths:
+                config_error(f"import_prefer: '{name}' is neither 'local' nor one of imports "
+                             f"({_known(paths) or 'none'})")
+        if not paths:
+            return
+        try:
+            self.bundles = [open_bundle(p) for p in paths]
+            known = {n: (v["algo"], self.variant_hp(n)) for n, v in self.variants.items()
+                     if self.algo_tables.get(v["algo"]) is not None}
+            check_variants(self.bundles, known)
+            planned = []
+            for (task, canon, tag), cell in self.cells.items():
+                if self.algo_tables.get(cell["algo"]) is None:
+                    continue
+                hp = registry.resolve(cell["algo"], {**cell["overrides"], "steps": cell["steps"]})
+                for seed in sorted(cell["seeds"]):
+                    key = (task, canon, tag, seed)
+                    planned.append(PlannedRun(key, self.seed_dirs[key], task, canon,
+                                              cell["algo"], hp, seed))
+            self.sources = choose_sources(planned, self.bundles, prefer,
+                                          bool(self.cfg.get("import_longer_budgets")))
+        except BundleError as err:
+            config_error(str(err))
+
+    def imported(self, task, variant, tag, group):
+        """True when every seed of the group comes from a bundle: no train job for it."""
+        return all(getattr(self.sources.get((task, variant, tag, s)), "kind", None) == "bundle"
+                   for s in group)
+
+    # -- curves from elsewhere (analysis/curves.py)
+    def _load_curves(self):
+        from analysis.curves import CurvesError, load_curve_set
+
+        self.curves = {}
+        tasks = {t: envs.suite_of(t) for t in envs.TASKS}
+        for path in self.cfg.get("curves") or []:
+            try:
+                c = load_curve_set(Path(path) if Path(path).is_file() else repo_path(path), tasks)
+            except CurvesError as err:
+                config_error(str(err))
+            if c.name in self.curves:
+                config_error(f"curves: two curve sets are named '{c.name}'")
+            self.curves[c.name] = c
+        for ename, e in self.experiments.items():
+            e["curve_variants"] = []
+            for name in self.cfg["experiments"][ename].get("curves") or []:
+                if name not in self.curves:
+                    config_error(f"experiment '{ename}': unknown curve set '{name}'; defined: "
+                                 f"{_known(self.curves) or 'none (top-level curves)'}")
+                found = self.curves[name].variants(e["tasks"])
+                if not found:
+                    config_error(f"experiment '{ename}': curve set '{name}' has no rows on its "
+                                 f"tasks ({_known(e['tasks'])})")
+                clash = [v for v in found if v in self.variants]
+                if clash:
+                    config_error(f"experiment '{ename}': curve variant '{clash[0]}' is also a "
+                                 "variant of the config")
+                e["curve_variants"] += found
+            e["analysis_variants"] = e["variants"] + e["curve_variants"]
+
+    def curve_label(self, variant):
+        algorithm, name = variant.rsplit("@", 1)
+        return self.curves[name].label(algorithm)
 
     def benchmark_files(self, experiment):
         """{variant: [benchmark TSVs of the processes that trained its runs]}."""
@@ -402,7 +499,14 @@ class Plan:
             canon = self.canonical[v]
             for task in e["tasks"]:
                 for g in self.groups[(task, canon, tag)]:
-                    if set(g) & set(e["seeds"]):
+                    if not set(g) & set(e["seeds"]):
+                        continue
+                    if self.imported(task, canon, tag, g):  # the bundle's own processes
+                        for s in g:
+                            where = self.sources[(task, canon, tag, s)].run.benchmark_location
+                            if where and where not in out.get(v, []):
+                                out.setdefault(v, []).append(where)
+                    else:
                         out.setdefault(v, []).append(self.benchmark(task, canon, tag, g))
         return out
 
@@ -470,11 +574,43 @@ class Plan:
                                   "tables": [f"{tables}/claims", f"{tables}/hyperparameters"]}
         return out
 
+    # -- export (rule export)
+    def export_spec(self):
+        spec = {"experiments": None, "variants": None, "tasks": None, "licence": "MIT",
+                **(self.cfg.get("export") or {})}
+        for e in spec["experiments"] or []:
+            if e not in self.experiments:
+                config_error(f"export.experiments: unknown experiment '{e}'; defined: "
+                             f"{_known(self.experiments)}")
+        return spec
+
+    def _export_records(self):
+        spec = self.export_spec()
+        for e in spec["experiments"] or list(self.experiments):
+            for r in self.records(e):
+                if r["source"] != "local":
+                    continue  # a run imported from a bundle travels in that bundle
+                if spec["variants"] and r["variant"] not in spec["variants"]:
+                    continue
+                if spec["tasks"] and r["task"] not in spec["tasks"]:
+                    continue
+                yield e, r
+
+    def export_run_dirs(self):
+        """The config's local runs that exist now (export never trains: a partial grid
+        exports what it has)."""
+        return sorted({r["run_dir"] for _, r in self._export_records()
+                       if Path(r["run_dir"], "run.json").is_file()})
+
+    def export_inputs(self):
+        return [f"{d}/run.json" for d in self.export_run_dirs()]
+
     def tidy_outputs(self):
         return [f for e in self.experiments for f in self.tidy_files(e)]
 
     def train_jobs(self):
-        return sum(len(g) for g in self.groups.values())
+        return sum(1 for key, groups in self.groups.items() for g in groups
+                   if not self.imported(*key, g))
 
 
 PLAN = Plan(config)
@@ -578,6 +714,20 @@ def tidy_records(wildcards):
     return PLAN.records(wildcards.experiment)
 
 
+def _experiment_curves(wildcards):
+    names = PLAN.cfg["experiments"][wildcards.experiment].get("curves") or []
+    return [PLAN.curves[n] for n in names]
+
+
+def tidy_curves(wildcards):
+    """The outside curve sets the experiment shows: their descriptor files."""
+    return [c.descriptor for c in _experiment_curves(wildcards)]
+
+
+def tidy_curve_files(wildcards):
+    return sorted({f for c in _experiment_curves(wildcards) for f in (c.descriptor, c.csv)})
+
+
 def experiment_value(key):
     def get(wildcards):
         return PLAN.experiments[wildcards.experiment][key]
@@ -590,8 +740,10 @@ def experiment_labels(wildcards):
 
 def runtime_inputs(wildcards):
     benchmarks = PLAN.benchmark_files(wildcards.experiment).values()
+    files = {(split_bundle_path(p) or (p,))[0] for paths in benchmarks for p in paths}
     return {"runs": PLAN.run_files(wildcards.experiment, ("run.json",)),
-            "benchmarks": sorted({p for paths in benchmarks for p in paths})}
+            "benchmarks": sorted(files),
+            "tidy": f"{RESULTS}/tidy/{wildcards.experiment}.csv"}  # for the provenance sidecar
 
 
 def runtime_paper(wildcards):
@@ -629,7 +781,7 @@ def _check_claims(path):
 
 _check_claims(CLAIMS_FILE)
 FIGURE_PARAMS = dict(
-    variants=experiment_value("variants"),
+    variants=experiment_value("analysis_variants"),
     tasks=experiment_value("tasks"),
     labels=experiment_labels,
     title=experiment_value("description"),

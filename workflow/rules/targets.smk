@@ -9,6 +9,7 @@ localrules:
     figures,
     check_outputs,
     report,
+    export,
 
 
 rule all:
@@ -57,3 +58,24 @@ rule report:
         ENV
     script:
         "../scripts/report.py"
+
+
+# One checked archive of this config's local runs (analysis/bundle.py, docs/results.md): run
+# files, train benchmarks, tidy tables, the config; never checkpoints or logs. The config's
+# `export:` block filters it (experiments, variants, tasks). Not part of `all`.
+rule export:
+    input:
+        PLAN.export_inputs(),
+    output:
+        f"{RESULTS}/export/bundle.zip",
+    params:
+        results=RESULTS,
+        run_dirs=PLAN.export_run_dirs(),
+        spec=PLAN.export_spec(),
+        configs=[str(Path(c).resolve()) for c in workflow.configfiles],
+    log:
+        f"{RESULTS}/logs/export.log",
+    conda:
+        ENV
+    script:
+        "../scripts/export.py"

@@ -38,6 +38,49 @@ properties:
     items: {type: string}
     default: []
 
+  imports:
+    description: >
+      bundles (analysis/bundle.py, docs/results.md) whose runs stand in for local training: a
+      run a bundle holds is never trained again; read in place, never unpacked
+    type: array
+    uniqueItems: true
+    items: {type: string}
+    default: []
+
+  import_prefer:
+    description: >
+      when the same run differs between sources: the sources that win, first first ('local' or
+      a bundle path of imports); without it such a run stops the workflow
+    type: array
+    uniqueItems: true
+    items: {type: string}
+    default: []
+
+  import_longer_budgets:
+    description: a bundle run with a larger `steps` but otherwise the same stands in, cut at the planned budget
+    type: boolean
+    default: false
+
+  curves:
+    description: >
+      learning curves from elsewhere: descriptor YAML files (name, source, protocol, citation,
+      csv; docs/results.md); an experiment's `curves` names the ones it shows
+    type: array
+    uniqueItems: true
+    items: {type: string}
+    default: []
+
+  export:
+    description: what `snakemake export` puts in results/export/bundle.zip (default everything)
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      experiments: {type: array, items: {type: string}}
+      variants: {type: array, items: {type: string}}
+      tasks: {type: array, items: {type: string}}
+      licence: {type: string, default: MIT}
+
   train:
     type: object
     additionalProperties: false
@@ -240,3 +283,9 @@ properties:
         q_variant:
           description: the EBP variant of the q_values figure (default the first ebp/ebp_ddpg variant)
           type: string
+        curves:
+          description: names of outside curve sets (top-level `curves`) shown beside the variants
+          type: array
+          uniqueItems: true
+          items: {type: string}
+          default: []

@@ -4,7 +4,7 @@ feeds the figure, one panel (row) per suite."""
 import sys
 
 sys.path.insert(0, snakemake.scriptdir)  # noqa: F821
-from wfutil import report_notes, setup  # noqa: E402
+from wfutil import report_notes, setup, write_sources  # noqa: E402
 
 log = setup(snakemake)  # noqa: F821
 
@@ -37,3 +37,4 @@ elif p.kind == "sample_efficiency":
 else:
     raise ValueError(f"unknown figure kind {p.kind!r}")
 report_notes(log, notes, p.kind)
+write_sources(snakemake)  # noqa: F821

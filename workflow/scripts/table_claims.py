@@ -3,7 +3,7 @@ every run the config made (analysis.claims): claims.{md,tex,csv}."""
 import sys
 
 sys.path.insert(0, snakemake.scriptdir)  # noqa: F821
-from wfutil import setup  # noqa: E402
+from wfutil import setup, write_sources  # noqa: E402
 
 log = setup(snakemake)  # noqa: F821
 
@@ -36,3 +36,4 @@ table = claims.evaluate_claims(claim_list, inputs, reps=p.reps, seed=p.seed)
 claims.write_claims_table(table, p.prefix)
 counts = table["verdict"].value_counts().to_dict()
 log.info("%d claims: %s", len(table), ", ".join(f"{v} {k}" for k, v in counts.items()))
+write_sources(snakemake)  # noqa: F821

@@ -3,7 +3,7 @@ and the evaluation protocol's loop settings; never typed)."""
 import sys
 
 sys.path.insert(0, snakemake.scriptdir)  # noqa: F821
-from wfutil import setup  # noqa: E402
+from wfutil import setup, write_sources  # noqa: E402
 
 log = setup(snakemake)  # noqa: F821
 
@@ -20,3 +20,4 @@ defaults = {algo: {**registry.agent_class(algo).HYPERPARAMS, **protocol} for alg
 labels = {**{a: registry.display_name(a) for a in algos}, **dict(p.labels)}
 hyperparameter_table(defaults, snakemake.params.prefix, labels=labels)  # noqa: F821
 log.info("hyperparameters of %s", ", ".join(defaults))
+write_sources(snakemake)  # noqa: F821

@@ -6,7 +6,7 @@ import tempfile
 from pathlib import Path
 
 sys.path.insert(0, snakemake.scriptdir)  # noqa: F821
-from wfutil import setup  # noqa: E402
+from wfutil import setup, write_sources  # noqa: E402
 
 log = setup(snakemake)  # noqa: F821
 
@@ -32,3 +32,4 @@ else:
             shutil.move(f"{prefix}_vs_paper.{ext}", f"{p.prefix}_vs_paper.{ext}")
     log.info("%d (task, step, variant) cells in both ours and the paper's",
              len(cells.attrs.get("vs_paper", [])))
+write_sources(snakemake)  # noqa: F821

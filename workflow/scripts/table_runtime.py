@@ -3,7 +3,7 @@ rule's benchmark files (wall-clock, throughput, projected 2M-step hours, peak me
 import sys
 
 sys.path.insert(0, snakemake.scriptdir)  # noqa: F821
-from wfutil import report_notes, setup  # noqa: E402
+from wfutil import report_notes, setup, write_sources  # noqa: E402
 
 log = setup(snakemake)  # noqa: F821
 
@@ -14,3 +14,4 @@ problems = []
 runtime_table(list(p.records), dict(p.benchmarks), p.prefix, p.paper, labels=dict(p.labels),
               problems=problems, paper_width_speeds=p.paper_width_speeds)
 report_notes(log, problems, "runtime table")
+write_sources(snakemake)  # noqa: F821

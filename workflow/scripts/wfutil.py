@@ -28,3 +28,16 @@ def report_notes(log, notes, what):
     """Missing data never stops a table or figure: each note is logged as a warning."""
     for note in notes or []:
         log.warning("%s: %s", what, note)
+
+
+def write_sources(snakemake):
+    """The provenance sidecar of the rule's output (analysis.provenance): PREFIX.sources.json
+    beside PREFIX.md / .pdf, from the tidy tables among the rule's inputs."""
+    import os
+
+    from analysis.bundle import git_commit
+    from analysis.provenance import write_sidecar
+
+    repo = Path(snakemake.scriptdir).resolve().parents[1]
+    prefix = os.path.splitext(snakemake.output[0])[0]
+    write_sidecar(prefix, list(snakemake.input), code_commit=git_commit(repo))
