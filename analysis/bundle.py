@@ -128,9 +128,9 @@ def _run_parts(rel: Path):
     return parts[1], parts[2], parts[3], group
 
 
-def find_runs(results, variants=None, tasks=None, run_dirs=None) -> list[Path]:
+def find_runs(results, variants=None, tasks=None, run_dirs=None, seeds=None) -> list[Path]:
     """The seed folders (holding run.json) under results/runs, relative to results, filtered by
-    variant and task names, or exactly `run_dirs` (paths under results) when given."""
+    variant and task names and seeds, or exactly `run_dirs` (paths under results) when given."""
     results = Path(results)
     if run_dirs is not None:
         found = sorted({Path(d).resolve().relative_to(results.resolve()) for d in run_dirs
@@ -146,6 +146,8 @@ def find_runs(results, variants=None, tasks=None, run_dirs=None) -> list[Path]:
         if variants and parts[1] not in variants:
             continue
         if tasks and parts[0] not in tasks:
+            continue
+        if seeds is not None and int(rel.name.removeprefix("seed")) not in set(seeds):
             continue
         out.append(rel)
     return out
@@ -170,12 +172,12 @@ def git_commit(repo: Path) -> str:
 
 
 def export_bundle(results, out, configs=(), variants=None, tasks=None, run_dirs=None,
-                  experiments=None, licence=LICENCE) -> dict:
+                  experiments=None, licence=LICENCE, seeds=None) -> dict:
     """Write one bundle of a results folder to `out` (atomically) and return its manifest.
     configs: config files to include; experiments: the tidy tables to include (all when None).
     Raises BundleError when there is nothing to export."""
     results = Path(results)
-    runs = find_runs(results, variants, tasks, run_dirs)
+    runs = find_runs(results, variants, tasks, run_dirs, seeds)
     if not runs:
         raise BundleError(f"{results}: no finished or unfinished run (seed folder with run.json) "
                           "matches; nothing to export")
@@ -222,7 +224,8 @@ def export_bundle(results, out, configs=(), variants=None, tasks=None, run_dirs=
         "licence": licence,
         "citation": CITATION,
         "filter": {"variants": sorted(variants or []), "tasks": sorted(tasks or []),
-                   "experiments": sorted(experiments or [])},
+                   "experiments": sorted(experiments or []),
+                   "seeds": sorted(seeds) if seeds is not None else []},
         "commits": sorted({str(e["commit"]) for e in entries}),
         "versions": [json.loads(v) for v in versions],
         "runs": entries,
@@ -420,8 +423,8 @@ def choose_sources(planned, bundles, prefer=(), longer_budgets=False) -> dict:
     """{planned key: Source} for every planned run some source holds (the others train).
 
     Candidates: the local folder when its run ended, and every bundle run of the same identity
-    (with longer_budgets, also a bundle run identical but for a larger `steps`, cut at the
-    planned budget). One candidate, or several with identical content: used (local first).
+    (with longer_budgets and no exact one: the bundle runs identical but for a larger `steps`,
+    the shortest of them, cut at the planned budget). One candidate, or several with identical content: used (local first).
     Different content: the first source named in `prefer` ('local' or a bundle's path) among
     the candidates wins; none named: BundleError naming the run and two of its sources."""
     exact, longer = {}, {}
@@ -444,10 +447,13 @@ def choose_sources(planned, bundles, prefer=(), longer_budgets=False) -> dict:
         held = exact.get(run_identity(p.task, p.algo, p.hyperparams, p.seed), [])
         for run in held:
             cands.append((Source("bundle", run), run.content, run.bundle.path))
-        if longer_budgets and not held:
-            for run in longer.get(run_identity(p.task, p.algo, p.hyperparams, p.seed,
-                                               without=("steps",)), []):
-                if int(run.hyperparams.get("steps", 0)) > steps:
+        if longer_budgets and not held:  # the shortest of the longer runs, cut at steps
+            runs = [r for r in longer.get(run_identity(p.task, p.algo, p.hyperparams, p.seed,
+                                                       without=("steps",)), [])
+                    if int(r.hyperparams.get("steps", 0)) > steps]
+            shortest = min((int(r.hyperparams["steps"]) for r in runs), default=None)
+            for run in runs:
+                if int(run.hyperparams["steps"]) == shortest:
                     cands.append((Source("bundle", run, max_step=steps),
                                   f"{run.content}@{steps}", run.bundle.path))
         if not cands:
@@ -491,6 +497,7 @@ def _cli(argv=None):
     ex.add_argument("out")
     ex.add_argument("--variants", nargs="+")
     ex.add_argument("--tasks", nargs="+")
+    ex.add_argument("--seeds", nargs="+", type=int)
     ex.add_argument("--experiments", nargs="+", help="tidy tables of these experiments only")
     ex.add_argument("--config", nargs="+", default=[], help="config file(s) the runs were made with")
     ex.add_argument("--licence", default=LICENCE)
@@ -505,7 +512,8 @@ def _cli(argv=None):
             if not Path(args.results).is_dir():
                 raise BundleError(f"results folder {args.results} not found")
             m = export_bundle(args.results, args.out, args.config, args.variants, args.tasks,
-                              experiments=args.experiments, licence=args.licence)
+                              experiments=args.experiments, licence=args.licence,
+                              seeds=args.seeds)
             print(f"{args.out}: {len(m['runs'])} runs, {len(m['files'])} files, id {m['id'][:12]}")
         else:
             b = open_bundle(args.bundle)

@@ -576,7 +576,8 @@ class Plan:
 
     # -- export (rule export)
     def export_spec(self):
-        spec = {"experiments": None, "variants": None, "tasks": None, "licence": "MIT",
+        spec = {"experiments": None, "variants": None, "tasks": None, "seeds": None,
+                "licence": "MIT",
                 **(self.cfg.get("export") or {})}
         for e in spec["experiments"] or []:
             if e not in self.experiments:
@@ -593,6 +594,8 @@ class Plan:
                 if spec["variants"] and r["variant"] not in spec["variants"]:
                     continue
                 if spec["tasks"] and r["task"] not in spec["tasks"]:
+                    continue
+                if spec["seeds"] is not None and r["seed"] not in spec["seeds"]:
                     continue
                 yield e, r
 

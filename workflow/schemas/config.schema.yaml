@@ -79,6 +79,7 @@ properties:
       experiments: {type: array, items: {type: string}}
       variants: {type: array, items: {type: string}}
       tasks: {type: array, items: {type: string}}
+      seeds: {type: array, items: {type: integer, minimum: 0}}
       licence: {type: string, default: MIT}
 
   train:
