@@ -45,8 +45,9 @@ REQUIRED_RUN_FILES = ("eval.csv", "diagnostics.csv", "run.json")
 IDENTITY_EXCLUDED = ("checkpoint_every", "keep_checkpoint")
 BUDGET_KEYS = ("steps", "eval_every", "start_steps", "eval_episodes")
 LICENCE = "MIT"
-CITATION = ("EBP reproduction suite (see CITATION.cff), reproducing: Expert Behavior Prior "
-            "Reinforcement Learning (EBP)")
+CITATION = ("The EBP reproduction suite contributors, EBP reproduction suite (MIT licence; "
+            "CITATION.cff), reproducing G. Gao, W. Zhao, X. Liu and N. Jia, Expert Behavior "
+            "Prior Reinforcement Learning (EBP)")
 
 
 class BundleError(Exception):

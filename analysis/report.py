@@ -111,6 +111,18 @@ def _paper_caption(captions, kind, experiment):
     return by_kind.get(experiment) or by_kind.get("*")
 
 
+def _sources_html(path: Path) -> str:
+    """The output's provenance sidecar (analysis.provenance) as one caption line."""
+    from .provenance import SUFFIX, summary_line
+
+    sidecar = Path(f"{path}{SUFFIX}")
+    try:
+        info = json.loads(sidecar.read_text())
+    except (OSError, ValueError):
+        return ""
+    return f'<div class="caption">Sources: {html.escape(summary_line(info))}</div>'
+
+
 def _figure_html(path: Path, report_dir: Path, title: str) -> str:
     png = path.with_suffix(".png")
     if not png.is_file():
@@ -120,7 +132,7 @@ def _figure_html(path: Path, report_dir: Path, title: str) -> str:
                      f'{ext[1:]}</a>' for ext in (".pdf", ".csv")
                      if path.with_suffix(ext).is_file())
     return (f'<img alt="{html.escape(title)}" src="data:image/png;base64,{data}">'
-            f'<div class="caption">{links}</div>')
+            f'<div class="caption">{links}</div>' + _sources_html(path))
 
 
 def _table_html(path: Path, report_dir: Path, table_id: str) -> str:
@@ -129,7 +141,8 @@ def _table_html(path: Path, report_dir: Path, table_id: str) -> str:
         return f'<p class="missing">missing: {html.escape(md.name)} (not made yet)</p>'
     links = " ".join(f'<a href="{html.escape(os.path.relpath(path.with_suffix(ext), report_dir))}">'
                      f'{ext[1:]}</a>' for ext in (".csv", ".tex") if path.with_suffix(ext).is_file())
-    return markdown_to_html(md.read_text(), table_id) + f'<div class="caption">{links}</div>'
+    return (markdown_to_html(md.read_text(), table_id) + f'<div class="caption">{links}</div>'
+            + _sources_html(path))
 
 
 def provenance(run_jsons) -> dict:

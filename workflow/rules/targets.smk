@@ -69,7 +69,7 @@ rule export:
     output:
         f"{RESULTS}/export/bundle.zip",
     params:
-        results=RESULTS,
+        results=lambda wildcards, output: str(Path(output[0]).parents[1]),
         run_dirs=PLAN.export_run_dirs(),
         spec=PLAN.export_spec(),
         configs=[str(Path(c).resolve()) for c in workflow.configfiles],
