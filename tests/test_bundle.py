@@ -273,3 +273,27 @@ def test_cli_exports_verifies_and_names_a_fault(results, tmp_path):
     assert done.returncode == 1 and done.stderr.count("\n") == 1 and "checksum mismatch" in done.stderr
     manifest = json.loads(zipfile.ZipFile(out).read(B.MANIFEST))
     assert pd.Series([r["status"] for r in manifest["runs"]]).eq("finished").all()
+
+
+def test_an_unfinished_bundle_run_is_labelled_never_used_as_finished(results, tmp_path):
+    partial = tmp_path / "partial"
+    shutil.copytree(results / "runs" / "ToyEnv" / "td3" / TAG / "seed1",
+                    partial / "runs" / "ToyEnv" / "td3" / TAG / "seed1")
+    run_json = partial / "runs" / "ToyEnv" / "td3" / TAG / "seed1" / "run.json"
+    run = json.loads(run_json.read_text())
+    run.update(status="running", steps_done=60)
+    run_json.write_text(json.dumps(run))
+    B.export_bundle(partial, tmp_path / "partial.zip")
+    bundle = B.open_bundle(tmp_path / "partial.zip")
+    src = B.choose_sources([planned(tmp_path / "none", 1)], [bundle])[planned(tmp_path / "none", 1).key]
+    record = {"experiment": "e", "suite": "toy", "task": "ToyEnv", "variant": "td3",
+              "algo": "td3", "seed": 1, "run_dir": src.run.location, "source": src.label}
+    assert set(load_runs([record])["status"]) == {"running"}
+
+
+def test_the_suite_is_licensed_and_citable():
+    import yaml
+    assert "MIT License" in (ROOT / "LICENSE").read_text()
+    cff = yaml.safe_load((ROOT / "CITATION.cff").read_text())
+    assert cff["license"] == "MIT" and cff["cff-version"] == "1.2.0"
+    assert cff["references"][0]["title"] == "Expert Behavior Prior Reinforcement Learning"
