@@ -373,8 +373,9 @@ class PlannedRun:
     task: str
     variant: str
     algo: str
-    hyperparams: dict    # resolved, budget included
+    hyperparams: dict    # resolved, budget included (partial: only the keys the config states)
     seed: int
+    partial: bool = False  # a plug-in not installed here: match the stated keys only
 
 
 @dataclass
@@ -428,9 +429,10 @@ def choose_sources(planned, bundles, prefer=(), longer_budgets=False) -> dict:
     the shortest of them, cut at the planned budget). One candidate, or several with identical content: used (local first).
     Different content: the first source named in `prefer` ('local' or a bundle's path) among
     the candidates wins; none named: BundleError naming the run and two of its sources."""
-    exact, longer = {}, {}
+    exact, longer, by_run = {}, {}, {}
     for bundle in bundles:
         for run in bundle.runs:
+            by_run.setdefault((run.task, run.algo, run.seed), []).append(run)
             exact.setdefault(run_identity(run.task, run.algo, run.hyperparams, run.seed),
                              []).append(run)
             if longer_budgets:
@@ -445,7 +447,11 @@ def choose_sources(planned, bundles, prefer=(), longer_budgets=False) -> dict:
         cands = []
         if _local_run(p):
             cands.append((Source("local"), local_content_digest(p.local_dir), "local"))
-        held = exact.get(run_identity(p.task, p.algo, p.hyperparams, p.seed), [])
+        if p.partial:
+            held = [r for r in by_run.get((p.task, p.algo, p.seed), [])
+                    if _states_match(p.hyperparams, r.hyperparams)]
+        else:
+            held = exact.get(run_identity(p.task, p.algo, p.hyperparams, p.seed), [])
         for run in held:
             cands.append((Source("bundle", run), run.content, run.bundle.path))
         if longer_budgets and not held:  # the shortest of the longer runs, cut at steps
@@ -474,6 +480,16 @@ def choose_sources(planned, bundles, prefer=(), longer_budgets=False) -> dict:
             f"{_where(other)}; name the source that wins in import_prefer (e.g. "
             f"import_prefer: [{_prefer_name(first)}])")
     return out
+
+
+def _states_match(stated: dict, hp: dict) -> bool:
+    """Every key the config states has the run's value (a plug-in whose defaults are unknown
+    here; the loop's own defaults fill what the run lacks)."""
+    from algorithms.registry import LOOP_HYPERPARAMS
+
+    full = {**{k: v[0] for k, v in LOOP_HYPERPARAMS.items()}, **hp}
+    return all(k in full and _canonical(full[k]) == _canonical(v) for k, v in stated.items()
+               if k not in IDENTITY_EXCLUDED)
 
 
 def _where(cand) -> str:

@@ -127,3 +127,36 @@ def test_outside_curves_join_the_tables_and_the_probability_of_improvement(grid,
     assert "6 ± 1" in table
     sources = (wd / "results" / "figures" / "probability_of_improvement.sources.json").read_text()
     assert '"name": "zoo"' in sources
+
+
+def test_a_bundle_of_plugin_runs_rebuilds_where_the_plugin_is_not_installed(tmp_path):
+    import shutil
+
+    made = tmp_path / "made"
+    (made / "my_algos").mkdir(parents=True)
+    shutil.copyfile(ROOT / "examples" / "td3_layernorm.py", made / "my_algos" / "my_ln.py")
+    experiments = {"e": {**CONFIG["experiments"]["e"], "variants": ["ln"], "seeds": [0],
+                         "tables": ["results"], "figures": ["learning_curves"]}}
+    plugin = {"variants": {"ln": {"algo": "my_ln:TD3LayerNorm", "label": "TD3-LN"}},
+              "experiments": experiments}
+    config = write_config(made, plugins=["my_algos"], **plugin)
+    run_ok("all", f"--configfile={config}", workdir=made)
+    run_ok("export", f"--configfile={config}", workdir=made)
+    bundle = made / "results" / "export" / "bundle.zip"
+    # elsewhere: no my_algos folder, no plugins key
+    wd = tmp_path / "elsewhere"
+    config = write_config(wd, imports=[str(bundle)], **plugin)
+    assert "train" not in job_counts(run_ok("all", "-n", f"--configfile={config}",
+                                            workdir=wd).stdout)
+    run_ok("all", f"--configfile={config}", workdir=wd)
+    for rel in ("tables/e_results.csv", "figures/e_learning_curves.csv"):
+        assert (made / "results" / rel).read_bytes() == (wd / "results" / rel).read_bytes(), rel
+    # a run no bundle holds cannot train without the plug-in: one error line
+    more = {"e": {**experiments["e"], "seeds": [0, 1]}}
+    config = write_config(tmp_path / "more", imports=[str(bundle)],
+                          **{**plugin, "experiments": more})
+    dry = snakemake("all", "-n", f"--configfile={config}", workdir=tmp_path / "more")
+    lines = [ln for ln in (dry.stdout + dry.stderr).splitlines() if "config error" in ln]
+    assert dry.returncode != 0 and len(lines) == 1
+    assert "variant 'ln'" in lines[0] and "no bundle of imports holds its run on ToyEnv, seed 1" \
+        in lines[0]

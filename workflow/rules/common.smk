@@ -100,8 +100,8 @@ def _algo_defaults(algo):
     """The registry's keys of `algo`, or None while its module does not import yet."""
     try:
         return registry.defaults(algo)
-    except (ImportError, AttributeError):
-        return None
+    except (ImportError, AttributeError, registry.ConfigError):
+        return None  # a plug-in not installed here: its runs must come from bundles
 
 
 def check_overrides(where, algo, overrides, budget=False):
@@ -149,6 +149,7 @@ class Plan:
                          "hyperparameter_labels": {}, "styles": {}, **cfg.get("analysis", {})}
         self.k = int(self.train["seeds_per_job"])
         self.sources, self.bundles, self.curves = {}, [], {}  # filled by _load_imports / _curves
+        self.uninstalled = {}  # plug-in variants whose code is not here: {name: import error}
         # names first (cheap), then hyperparameters (imports the algorithms, i.e. torch)
         self._check_variant_names()
         self._check_experiments()
@@ -178,8 +179,8 @@ class Plan:
 
     def plugins(self):
         """The plug-in algorithms ('package.module:Class') the variants name."""
-        return sorted({v["algo"] for v in self.variants.values()
-                       if v["algo"] not in registry.ALGORITHMS})
+        return sorted({v["algo"] for n, v in self.variants.items()
+                       if v["algo"] not in registry.ALGORITHMS and n not in self.uninstalled})
 
     # -- variants
     def _check_variant_names(self):
@@ -190,8 +191,11 @@ class Plan:
                 try:  # a plug-in, 'package.module:Class' (docs/own_algorithm.md)
                     registry.agent_class(algo)
                 except registry.ConfigError as err:
-                    config_error(f"variant '{name}': {err}".replace(
-                        "known algorithms: ", "known algorithms: ", 1))
+                    if ":" not in algo or not self.cfg.get("imports"):
+                        config_error(f"variant '{name}': {err}")
+                    # not installed here: allowed when bundles hold all its runs (checked
+                    # once they are open, _load_imports)
+                    self.uninstalled[name] = str(err)
             self.variants[name] = {"algo": algo, "set": dict(spec.get("set") or {}),
                                    "label": spec.get("label")}
 
@@ -240,8 +244,8 @@ class Plan:
             return v["label"]
         if variant in registry.DISPLAY_NAMES:
             return registry.DISPLAY_NAMES[variant]
-        if v["algo"] not in registry.ALGORITHMS:  # a plug-in: its DISPLAY_NAME
-            return registry.display_name(v["algo"])
+        if v["algo"] not in registry.ALGORITHMS and variant not in self.uninstalled:
+            return registry.display_name(v["algo"])  # a plug-in: its DISPLAY_NAME
         return variant
 
     def labels(self, experiments):
@@ -438,17 +442,24 @@ class Plan:
             check_variants(self.bundles, known)
             planned = []
             for (task, canon, tag), cell in self.cells.items():
-                if self.algo_tables.get(cell["algo"]) is None:
+                partial = self.algo_tables.get(cell["algo"]) is None
+                if partial and canon not in self.uninstalled:
                     continue
-                hp = registry.resolve(cell["algo"], {**cell["overrides"], "steps": cell["steps"]})
+                # a plug-in not installed here: matched on the settings the config states
+                hp = ({**cell["overrides"], "steps": cell["steps"]} if partial else
+                      registry.resolve(cell["algo"], {**cell["overrides"], "steps": cell["steps"]}))
                 for seed in sorted(cell["seeds"]):
                     key = (task, canon, tag, seed)
                     planned.append(PlannedRun(key, self.seed_dirs[key], task, canon,
-                                              cell["algo"], hp, seed))
+                                              cell["algo"], hp, seed, partial=partial))
             self.sources = choose_sources(planned, self.bundles, prefer,
                                           bool(self.cfg.get("import_longer_budgets")))
         except BundleError as err:
             config_error(str(err))
+        for p in planned:
+            if p.partial and p.key not in self.sources:
+                config_error(f"variant '{p.variant}': {self.uninstalled[p.variant]}; and no "
+                             f"bundle of imports holds its run on {p.task}, seed {p.seed}")
 
     def imported(self, task, variant, tag, group):
         """True when every seed of the group comes from a bundle: no train job for it."""
