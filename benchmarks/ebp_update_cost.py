@@ -1,6 +1,7 @@
 """Per-update cost of EBP, EBP(DDPG), TD3 and DDPG at the paper's widths, side by side.
 
 python benchmarks/ebp_update_cost.py [--updates 40] [--rounds 3] [--members 1] [--threads 1]
+python benchmarks/ebp_update_cost.py --readings   # EBP's open readings (docs/ebp_mechanism.md)
 
 Random minibatches of HalfCheetah's shapes (obs 17, act 6), batch 256, hidden 256, Q-CVAE 750,
 every algorithm with its Table defaults (TD3 d=2, so its actor runs every second update). The
@@ -21,6 +22,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from algorithms import registry  # noqa: E402
 
 ALGOS = ["td3", "ebp", "ddpg", "ebp_ddpg"]
+# --readings: EBP under each reading of the Q-CVAE that config/mechanism.yaml screens
+READINGS = {"ebp": {}, "ebp-zprior": {"cvae_q_z": "prior"}, "ebp-noclip": {"prior_z_clip": "inf"},
+            "ebp-klw0.1": {"kl_weight": 0.1}, "ebp-supsum": {"sup_reduce": "sum"}}
 PAPER_HOURS = {"td3": 5.4, "ebp": 11.7, "ddpg": 8.1, "ebp_ddpg": 10.4}
 
 
@@ -69,16 +73,21 @@ def main():
     parser.add_argument("--device", default="cpu", help="cpu or cuda (on cuda: wall time, synced)")
     parser.add_argument("--breakdown", action="store_true",
                         help="also time EBP's parts: critic step, CVAE step, anchor, actor step")
+    parser.add_argument("--readings", action="store_true",
+                        help="time EBP's open readings side by side instead of the four algorithms")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
 
+    runs = ({name: ("ebp", over) for name, over in READINGS.items()} if args.readings
+            else {algo: (algo, {}) for algo in ALGOS})
     seeds = list(range(args.members))
     agents, hps = {}, {}
-    for algo in ALGOS:
-        hps[algo] = registry.resolve(algo, {})
-        agents[algo] = registry.agent_class(algo)(
+    for name, (algo, overrides) in runs.items():
+        hps[name] = registry.resolve(algo, overrides)
+        agents[name] = registry.agent_class(algo)(
             args.obs_dim, args.act_dim, [-1.0] * args.act_dim, [1.0] * args.act_dim, seeds,
-            hps[algo], args.device)
+            hps[name], args.device)
+    names = list(runs)
     gen = torch.Generator().manual_seed(0)
     batches = [{k: v.to(args.device) for k, v in
                 random_batch(args.members, 256, args.obs_dim, args.act_dim, gen).items()}
@@ -86,14 +95,14 @@ def main():
     cuda = torch.device(args.device).type == "cuda"
     sync = torch.cuda.synchronize if cuda else (lambda: None)
     step = 0
-    for algo in ALGOS:  # warm-up
+    for algo in names:  # warm-up
         for u in range(3):
             agents[algo].update(batches[u % 8], step=u + 1)
 
-    times = {algo: [] for algo in ALGOS}
-    cpu_times = {algo: [] for algo in ALGOS}
+    times = {algo: [] for algo in names}
+    cpu_times = {algo: [] for algo in names}
     for _ in range(args.rounds):
-        for algo in ALGOS:
+        for algo in names:
             sync()
             tick, cpu_tick = time.perf_counter(), time.process_time()
             for u in range(args.updates):
@@ -115,15 +124,19 @@ def main():
     print(f"{'algo':10s} {label:>10s} {'min..max':>16s} {'wall ms/upd':>11s} "
           f"{'2M-step projection':>19s} {'paper (3090)':>13s}")
     hours = {}
-    for algo in ALGOS:
+    for algo in names:
         start = hps[algo]["start_steps"]
         hours[algo] = ((args.steps - start) * ms[algo] + args.steps * args.env_step_ms) / 3.6e6
         lo, hi = 1e3 * min(cpu_times[algo]), 1e3 * max(cpu_times[algo])
-        print(f"{algo:10s} {ms[algo]:10.1f} {lo:7.1f}..{hi:7.1f} {wall_ms[algo]:11.1f} "
-              f"{hours[algo]:17.1f} h "
-              f"{PAPER_HOURS[algo]:11.1f} h")
+        paper = f"{PAPER_HOURS[algo]:11.1f} h" if algo in PAPER_HOURS else f"{'-':>13s}"
+        print(f"{algo:12s} {ms[algo]:10.1f} {lo:7.1f}..{hi:7.1f} {wall_ms[algo]:11.1f} "
+              f"{hours[algo]:17.1f} h {paper}")
     if args.breakdown and not cuda:
         breakdown(agents["ebp"], batches, args.updates)
+    if args.readings:
+        for name in names[1:]:
+            print(f"{name}/ebp: per update {ms[name] / ms['ebp']:.2f}x")
+        return
     for a, b in (("ebp", "td3"), ("ebp_ddpg", "ddpg")):
         print(f"{a}/{b}: per update {ms[a] / ms[b]:.2f}x, projected run {hours[a] / hours[b]:.2f}x, "
               f"paper run {PAPER_HOURS[a] / PAPER_HOURS[b]:.2f}x")
