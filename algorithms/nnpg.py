@@ -10,6 +10,12 @@ min / argmin, on the training device, reading the replay buffer's ring storage i
 `nn_compile` (the default) each chunk runs as one torch.compile'd kernel (same indices and
 distances, 2.3-3x faster on one CPU thread: benchmarks/nnpg_search_cost.py); where compilation
 fails (no C++ compiler, no triton) the eager search takes over after one warning line.
+
+`anchor_source` picks where the anchors come from (docs/alh_nnpg.md, NNPG choice 4): `executed`
+(the default) the window of executed actions above; `sampled` the reading of the authors' related
+IRA code, a FIFO of the actions of the replay-sampled minibatches (`SampledActions`, capacity
+`nn_buffer_size`), where a~ is the nearest stored action for the first `anchor_warmup` updates
+and then, of the `anchor_k` nearest distinct actions, the one the target critics value most.
 """
 import sys
 
@@ -28,8 +34,15 @@ HYPERPARAMS = {
     "mu": (1.0, "initial weight mu of the nearest-neighbour term mu * (pi(s) - a~)^2", ">= 0"),
     "decay_rate": (0.97, "mu <- decay_rate * mu every decay_every environment steps", "(0, 1]"),
     "decay_every": (20_000, "environment steps between two decays of mu", ">= 1"),
-    "nn_buffer_size": (200_000, "the anchor is searched among this many most recent stored actions",
-                       ">= 1"),
+    "nn_buffer_size": (200_000, "the anchor is searched among this many most recent stored actions "
+                                "(anchor_source sampled: the FIFO's capacity)", ">= 1"),
+    "anchor_source": ("executed", "anchors from the replay buffer's executed actions, or from a "
+                                  "FIFO of the replay-sampled minibatch actions (IRA)",
+                      ("executed", "sampled")),
+    "anchor_k": (10, "sampled: a~ is the best-Q of the anchor_k nearest distinct actions (1: the "
+                     "nearest)", ">= 1"),
+    "anchor_warmup": (4000, "sampled: updates with the nearest action as a~ before best-Q-of-k "
+                            "starts", ">= 0"),
     "nn_chunk": (0, "stored actions per chunk of the exact search; 0: 1024 on CPU (cache), 8192 "
                     "when compiled, 16384 on CUDA", ">= 0"),
     "nn_compile": (True, "run each chunk of the search as one torch.compile'd kernel (same "
@@ -78,16 +91,18 @@ def chunk_nearest(query, cols):
     return d.min(dim=2)
 
 
-_COMPILED = {}  # process-wide: the compiled kernel, or None once compilation has failed
+_COMPILED = {}  # process-wide: each compiled kernel, or None once compilation has failed
 
 
-def compiled_kernel():
-    """torch.compile(chunk_nearest), compiled on first use; None if compilation is unavailable."""
-    if "kernel" not in _COMPILED:
+def compiled_kernel(name="kernel"):
+    """torch.compile(chunk_nearest) ("kernel") or of chunk_k_nearest ("k_kernel"), compiled on
+    first use; None if compilation is unavailable."""
+    if name not in _COMPILED:
         import torch._inductor.config as inductor_config
         inductor_config.compile_threads = 1  # compile in this process: no worker pool to outlive it
-        _COMPILED["kernel"] = torch.compile(chunk_nearest, dynamic=False, fullgraph=True)
-    return _COMPILED["kernel"]
+        function = {"kernel": chunk_nearest, "k_kernel": chunk_k_nearest}[name]
+        _COMPILED[name] = torch.compile(function, dynamic=False, fullgraph=True)
+    return _COMPILED[name]
 
 
 def chebyshev_nearest_compiled(query, segments, chunk, kernel):
@@ -111,6 +126,110 @@ def chebyshev_nearest_compiled(query, segments, chunk, kernel):
     return best_idx, best
 
 
+# ---- anchor_source = sampled: the k nearest, and IRA's FIFO of sampled actions ----------------
+INF_KEY = 0x7F800000 << 32  # the key of distance +inf at index 0: after every stored action
+
+
+def chunk_k_nearest(query, cols, index, k):
+    """The k smallest keys (Chebyshev distance, index) of one chunk cols [N, A, C] with storage
+    indices index [C]: [N, B, k] int64, nearest first. A distance >= 0 has float bits that sort
+    as the distance does, so key = bits << 32 | index orders the pairs totally, ties to the
+    lower index, whatever topk does with equal values."""
+    d = (query[:, :, 0, None] - cols[:, None, 0, :]).abs()
+    for j in range(1, query.shape[2]):
+        d = torch.maximum(d, (query[:, :, j, None] - cols[:, None, j, :]).abs())
+    key = (d.view(torch.int32).to(torch.int64) << 32) | index
+    return key.topk(k, dim=2, largest=False).values
+
+
+def chebyshev_k_nearest(query, segments, chunk, k, kernel=chunk_k_nearest):
+    """Exact k nearest neighbours in L-inf distance, nearest first, ties to the lower storage
+    index: (index [N, B, k] into storage, distance [N, B, k]); segments as for
+    chebyshev_nearest. Fewer than k candidates: the missing ones have distance +inf. Every
+    chunk has `chunk` columns (the last padded with +inf), so a compiled kernel compiles once
+    per shape."""
+    n, b, a = query.shape
+    best = torch.full((n, b, k), INF_KEY, dtype=torch.int64, device=query.device)
+    for rows, first in segments:
+        cols = rows.transpose(1, 2).contiguous()
+        for start in range(0, cols.shape[2], chunk):
+            piece = cols[:, :, start:start + chunk]
+            if piece.shape[2] < chunk:
+                pad = piece.new_full((n, a, chunk - piece.shape[2]), float("inf"))
+                piece = torch.cat([piece, pad], dim=2)
+            index = torch.arange(first + start, first + start + chunk, device=query.device)
+            top = kernel(query, piece, index, min(k, chunk))
+            best = torch.cat([best, top], dim=2).topk(k, dim=2, largest=False).values
+    return best & 0xFFFFFFFF, (best >> 32).to(torch.int32).view(torch.float32)
+
+
+_P1, _R1, _P2, _R2 = 2_147_483_647, 1_000_003, 2_147_483_629, 999_983  # primes < 2^31
+
+
+def action_keys(bits):
+    """A 62-bit key of each action's float bits [..., A] (int32): two polynomial hashes modulo
+    primes below 2^31, in int64 without overflow. Equal actions have equal keys; a key is only
+    a filter, equality is checked on the bits."""
+    u = bits.to(torch.int64) & 0xFFFFFFFF
+    h1 = torch.zeros(bits.shape[:-1], dtype=torch.int64, device=bits.device)
+    h2 = torch.zeros_like(h1)
+    for j in range(bits.shape[-1]):
+        h1 = (h1 * _R1 + u[..., j]) % _P1
+        h2 = (h2 * _R2 + u[..., j]) % _P2
+    return h1 * _P2 + h2
+
+
+class SampledActions:
+    """IRA's anchor buffer, one per member: the `capacity` most recently pushed actions of the
+    replay-sampled minibatches (every update pushes its B), a FIFO [N, capacity, A].
+
+    IRA searches torch.unique of this buffer, so its k neighbours are k different actions. The
+    same set without sorting 2e5 rows per update: `newest` marks the newest copy of each
+    distinct (bitwise) action, and only those rows are searched. The row that leaves is the
+    oldest, so if it is marked it is its action's only copy. Rows [0, size) are filled, `ptr`
+    is the next row to write; saved with the agent's checkpoint (a plain helper object)."""
+
+    def __init__(self, members, capacity, act_dim, device):
+        self.actions = torch.zeros(members, capacity, act_dim, device=device)
+        self.newest = torch.zeros(members, capacity, dtype=torch.bool, device=device)
+        self.keys = torch.zeros(members, capacity, dtype=torch.int64, device=device)
+        self.ptr, self.size = 0, 0
+
+    def push(self, actions):
+        """Append actions [N, B, A] in order (the oldest leave); each one's older copies, in
+        the push or in the FIFO, stop being candidates."""
+        capacity = self.actions.shape[1]
+        actions = actions[:, -capacity:]  # older rows would be overwritten within this push
+        b = actions.shape[1]
+        bits = actions.contiguous().view(torch.int32)
+        keys = action_keys(bits)
+        # in the push: a row with an equal row after it is an older copy
+        equal = (bits[:, :, None, :] == bits[:, None, :, :]).all(dim=-1)
+        newest = ~torch.triu(equal, diagonal=1).any(dim=-1)
+        # in the FIFO: rows whose key one of the pushed rows has, and whose bits it has too
+        sorted_keys, order = keys.sort(dim=1)
+        stored_keys = self.keys[:, :self.size].contiguous()
+        pos = torch.searchsorted(sorted_keys, stored_keys).clamp_(max=b - 1)
+        member, row = (sorted_keys.gather(1, pos) == stored_keys).nonzero(as_tuple=True)
+        pushed = order[member, pos[member, row]]
+        same = (self.actions[member, row].view(torch.int32) == bits[member, pushed]).all(dim=-1)
+        self.newest[member[same], row[same]] = False
+        slots = (self.ptr + torch.arange(b, device=actions.device)) % capacity
+        self.actions[:, slots] = actions
+        self.newest[:, slots] = newest
+        self.keys[:, slots] = keys
+        self.ptr = (self.ptr + b) % capacity
+        self.size = min(self.size + b, capacity)
+
+    def segments(self):
+        """The candidates as one piece for the searches: the filled rows, each older copy as
+        +inf (never nearer than a stored action; the stored rows stay finite, as the
+        checkpoint's non-finite check wants)."""
+        rows = self.actions[:, :self.size].masked_fill(~self.newest[:, :self.size, None],
+                                                        float("inf"))
+        return [(rows, 0)]
+
+
 class NNPG(TD3):
     HYPERPARAMS = HYPERPARAMS
 
@@ -126,6 +245,9 @@ class NNPG(TD3):
             raise ConfigError(f"bad value {hp['nn_chunk']} for 'nn_chunk': must be >= 0")
         self.chunk = hp["nn_chunk"] or (16_384 if self.device.type == "cuda"
                                         else 8192 if hp["nn_compile"] else 1024)
+        self.sampled = None  # anchor_source executed: the replay buffer's actions, no copy
+        if hp["anchor_source"] == "sampled":
+            self.sampled = SampledActions(self.members, hp["nn_buffer_size"], act_dim, self.device)
 
     def mu_at(self, step):
         """Paper Eq. decay_: mu0 * decay_rate ** (step // decay_every), step = environment steps."""
@@ -154,19 +276,56 @@ class NNPG(TD3):
         idx, dist = self._search(query, self.action_window())
         return self.replay.storage["act"][self._member_index, idx], dist
 
-    def _search(self, query, segments):
-        kernel = compiled_kernel() if self.hp["nn_compile"] else None
+    def _search(self, query, segments, k=None):
+        """Nearest (k None) or k nearest, compiled where it works (one warning line if not)."""
+        name = "kernel" if k is None else "k_kernel"
+        kernel = compiled_kernel(name) if self.hp["nn_compile"] else None
         if kernel is not None and _get_current_dispatch_mode() is None:
             # (under a TorchDispatchMode, e.g. FlopCounterMode, dynamo compiles nothing: eager)
             try:
-                return chebyshev_nearest_compiled(query, segments, self.chunk, kernel)
+                if k is None:
+                    return chebyshev_nearest_compiled(query, segments, self.chunk, kernel)
+                return chebyshev_k_nearest(query, segments, self.chunk, k, kernel)
             except Exception as error:  # compilation failed (e.g. no C++ compiler): eager
-                _COMPILED["kernel"] = None
+                _COMPILED[name] = None
                 reason = str(error).strip().splitlines()[0][:200] if str(error).strip() else ""
                 print(f"NNPG: torch.compile of the nearest-neighbour search failed "
                       f"({type(error).__name__}: {reason}); using the eager search",
                       file=sys.stderr, flush=True)
-        return chebyshev_nearest(query, segments, self.chunk)
+        if k is None:
+            return chebyshev_nearest(query, segments, self.chunk)
+        return chebyshev_k_nearest(query, segments, self.chunk, k)
+
+    @torch.no_grad()
+    def sampled_anchor(self, obs, query):
+        """anchor_source sampled: (a~ [N, B, A], its distance [N, B], its rank [N, B] among the
+        nearest). For the first anchor_warmup updates (and with anchor_k 1) the nearest stored
+        action; then, of the anchor_k nearest distinct ones, the one with the largest
+        min_n Q'_n(s, a) (the target critics, as IRA ranks them), the nearer on a tie."""
+        if self.sampled.size == 0:
+            raise RuntimeError("NNPG (anchor_source sampled) searches the actions of earlier "
+                               "minibatches: update() pushes them; none pushed yet")
+        stored, k = self.sampled.actions, self.hp["anchor_k"]
+        segments = self.sampled.segments()
+        if k == 1 or self.total_it <= self.hp["anchor_warmup"]:
+            idx, dist = self._search(query, segments)
+            return stored[self._member_index, idx], dist, torch.zeros_like(dist)
+        idx, dist = self._search(query, segments, k)  # [N, B, k]
+        n, b, _ = query.shape
+        candidates = stored[self._member_index[:, :, None], idx]  # [N, B, k, A]
+        found = torch.isfinite(dist)  # fewer than k distinct actions stored: +inf for the rest
+        candidates = torch.where(found[..., None], candidates, candidates[:, :, :1])
+        q = torch.stack(self.critic_target(
+            obs[:, :, None].expand(-1, -1, k, -1).reshape(n, b * k, -1),
+            candidates.reshape(n, b * k, -1))).min(dim=0).values.reshape(n, b, k)
+        rank = q.masked_fill(~found, float("-inf")).argmax(dim=2, keepdim=True)
+        anchor = candidates.gather(2, rank[..., None].expand(-1, -1, -1, self.act_dim))
+        return anchor[:, :, 0], dist.gather(2, rank)[..., 0], rank[..., 0].float()
+
+    def update(self, batch, step):
+        if self.sampled is not None:  # IRA: each update's minibatch actions, before its search
+            self.sampled.push(batch["act"])
+        return super().update(batch, step)
 
     def actor_step(self, batch, step):
         self._mu = self.mu_at(step)
@@ -177,11 +336,16 @@ class NNPG(TD3):
         obs = batch["obs"]
         action = self.actor(obs)
         q = self.critic.heads[0](torch.cat([obs, action], dim=-1))
-        anchor, dist = self.nearest(action.detach())
+        extra = {}
+        if self.sampled is None:
+            anchor, dist = self.nearest(action.detach())
+        else:
+            anchor, dist, rank = self.sampled_anchor(obs, action.detach())
+            extra["nn_rank"] = per_member_mean(rank)  # 0: the nearest was chosen
         squared = (action - anchor) ** 2
         if self.hp["sup_reduce"] == "sum":
             squared = squared.sum(dim=-1)
         guide = per_member_mean(squared)
         loss = -per_member_mean(q) + self._mu * guide
         return loss, {"nn_loss": guide.detach(), "nn_dist": per_member_mean(dist),
-                      "mu": torch.full((self.members,), self._mu, device=self.device)}
+                      "mu": torch.full((self.members,), self._mu, device=self.device), **extra}
