@@ -314,6 +314,268 @@ def test_nnpg_batched_equals_separate(nnpg_agents_with_replay):
     assert_batched_equals_separate("nnpg", nn_buffer_size=50, nn_chunk=16)
 
 
+# ---- NNPG, anchor_source = sampled (IRA's FIFO of replay-sampled actions) -----------------------
+SAMPLED = {"anchor_source": "sampled", "nn_compile": False}
+INF = float("inf")
+
+
+def pushes(fifo, *rows_per_member):
+    fifo.push(torch.tensor(rows_per_member, dtype=torch.float32))
+
+
+def assert_fifo(fifo, ptr, size, rows, newest):
+    assert (fifo.ptr, fifo.size) == (ptr, size)
+    assert torch.equal(fifo.actions[:, :size], torch.tensor(rows, dtype=torch.float32))
+    assert fifo.newest[:, :size].tolist() == newest
+    # the searched rows: the newest copies, every older copy +inf
+    searched = fifo.segments()[0][0]
+    expected = torch.tensor(rows, dtype=torch.float32).masked_fill(
+        ~torch.tensor(newest)[..., None], INF)
+    assert torch.equal(searched, expected)
+
+
+def test_sampled_fifo_after_a_known_sequence_of_pushes():
+    """Capacity 5, two members with their own FIFOs: wrap-around, a copy within one push, a copy
+    of an older push, an action equal in one coordinate only, a push larger than the FIFO."""
+    fifo = nnpg.SampledActions(2, 5, 2, "cpu")
+    T, F = True, False
+    pushes(fifo, [[1, 1], [2, 2], [1, 1]], [[0, 0], [0, 1], [1, 0]])
+    assert_fifo(fifo, 3, 3, [[[1, 1], [2, 2], [1, 1]], [[0, 0], [0, 1], [1, 0]]],
+                [[F, T, T], [T, T, T]])  # (1, 1) twice in one push: the later copy counts
+    pushes(fifo, [[3, 3], [2, 2]], [[0, 1], [2, 0]])
+    assert_fifo(fifo, 0, 5, [[[1, 1], [2, 2], [1, 1], [3, 3], [2, 2]],
+                             [[0, 0], [0, 1], [1, 0], [0, 1], [2, 0]]],
+                [[F, F, T, T, T], [T, F, T, T, T]])  # copies of the first push: only the new ones
+    pushes(fifo, [[1, 2], [4, 4]], [[1, 0], [0, 0]])  # wraps: rows 0 and 1
+    assert_fifo(fifo, 2, 5, [[[1, 2], [4, 4], [1, 1], [3, 3], [2, 2]],
+                             [[1, 0], [0, 0], [1, 0], [0, 1], [2, 0]]],
+                [[T, T, T, T, T], [T, T, F, T, T]])  # (1, 2) is not (1, 1)
+    pushes(fifo, [[1, 1], [5, 5], [6, 6]], [[5, 0], [5, 0], [5, 0]])  # (3, 3), (2, 2) leave
+    assert_fifo(fifo, 0, 5, [[[1, 2], [4, 4], [1, 1], [5, 5], [6, 6]],
+                             [[1, 0], [0, 0], [5, 0], [5, 0], [5, 0]]],
+                [[T, T, T, T, T], [T, T, F, F, T]])  # member 1's (1, 0): its row-0 copy stays
+    pushes(fifo, [[7, 7], [8, 8], [9, 9], [4, 4], [9, 9], [1, 2]],
+           [[0, 0], [1, 1], [2, 2], [3, 3], [4, 4], [0, 0]])  # 6 rows: the last 5 stay
+    assert_fifo(fifo, 0, 5, [[[8, 8], [9, 9], [4, 4], [9, 9], [1, 2]],
+                             [[1, 1], [2, 2], [3, 3], [4, 4], [0, 0]]],
+                [[T, F, T, T, T], [T, T, T, T, T]])
+
+
+def test_sampled_fifo_equals_the_unique_actions_of_the_last_capacity_pushed():
+    """Random pushes on a coarse grid (many copies): the FIFO holds the last `capacity` pushed
+    rows in ring order, and the searched set is torch.unique of them (IRA), each at its newest
+    row."""
+    g = torch.Generator().manual_seed(3)
+    capacity, fifo, stream = 11, nnpg.SampledActions(2, 11, 2, "cpu"), []
+    for _ in range(40):
+        b = int(torch.randint(1, 8, (1,), generator=g))
+        rows = torch.randint(-1, 2, (2, b, 2), generator=g).float() / 2
+        fifo.push(rows)
+        stream.append(rows)
+        window = torch.cat(stream, dim=1)[:, -capacity:]
+        order = (fifo.ptr - window.shape[1] + torch.arange(window.shape[1])) % capacity
+        assert torch.equal(fifo.actions[:, order], window)
+        for j in range(2):
+            marked = fifo.newest[j, order]
+            assert torch.equal(torch.unique(window[j][marked], dim=0),
+                               torch.unique(window[j], dim=0))
+            later = [bool((window[j, i + 1:] == window[j, i]).all(-1).any())
+                     for i in range(len(order))]  # a copy further on: not the newest
+            assert marked.tolist() == [not x for x in later]
+
+
+def brute_force_k(query, candidates, k):
+    """numpy: the k nearest rows in max |q - a|, nearest first, ties to the lower row."""
+    dist = np.abs(query[:, None, :] - candidates[None, :, :]).max(axis=-1)
+    idx = np.argsort(dist, axis=1, kind="stable")[:, :k]
+    return idx, np.take_along_axis(dist, idx, axis=1)
+
+
+@pytest.mark.parametrize("chunk,k", [(7, 4), (64, 10), (512, 3), (16, 1)])
+def test_k_nearest_equals_brute_force_with_ties(chunk, k):
+    segments, query = quantised_window_and_queries()  # a wrapped ring: [100, 300), [0, 100)
+    idx, dist = nnpg.chebyshev_k_nearest(query, segments, chunk, k)
+    storage = torch.cat([segments[1][0], segments[0][0]], dim=1)  # rows in storage order
+    for j in range(2):
+        ref_idx, ref_dist = brute_force_k(query[j].numpy(), storage[j].numpy(), k)
+        assert torch.equal(idx[j], torch.as_tensor(ref_idx))  # ties: the lower storage index
+        np.testing.assert_array_equal(dist[j].numpy(), ref_dist)
+    assert k == 1 or (ref_dist[:, :-1] == ref_dist[:, 1:]).any()  # there were ties
+    fewer = nnpg.chebyshev_k_nearest(query, [(segments[1][0][:, :3], 0)], chunk, 5)[1]
+    assert torch.isfinite(fewer[..., :3]).all() and torch.isinf(fewer[..., 3:]).all()
+
+
+def test_compiled_k_nearest_equals_eager_with_ties():
+    segments, query = quantised_window_and_queries()
+    try:
+        got = nnpg.chebyshev_k_nearest(query, segments, 64, 10, nnpg.compiled_kernel("k_kernel"))
+    except Exception as error:
+        pytest.skip(f"torch.compile does not work on this machine: {type(error).__name__}")
+    ref = nnpg.chebyshev_k_nearest(query, segments, 64, 10)
+    assert torch.equal(got[0], ref[0]) and torch.equal(got[1], ref[1])
+
+
+def test_failed_compilation_of_the_k_search_falls_back_to_eager(monkeypatch, capsys):
+    def broken_kernel(*args):
+        raise RuntimeError("InductorError: no working C++ compiler")
+    monkeypatch.setitem(nnpg._COMPILED, "k_kernel", broken_kernel)
+    agent = make_agent("nnpg", [0], act_dim=3, **{**SAMPLED, "nn_compile": True})
+    segments, query = quantised_window_and_queries()
+    got = agent._search(query[:1], [(rows[:1], first) for rows, first in segments], 4)
+    assert "using the eager search" in capsys.readouterr().err
+    assert nnpg._COMPILED["k_kernel"] is None
+    ref = nnpg.chebyshev_k_nearest(query[:1], [(rows[:1], f) for rows, f in segments], 8192, 4)
+    assert torch.equal(got[0], ref[0]) and torch.equal(got[1], ref[1])
+
+
+A1, A2, A3, A4, A5 = [0.0, 0.0], [0.3, 0.1], [0.35, -0.05], [0.5, 0.5], [0.1, -0.6]
+
+
+def agent_with_stub_critics(k, warmup=0, stored=(A1, A2, A3, A4, A5)):
+    """One member, 2-d actions, the target critics replaced by Q'_1 = s a_1, Q'_2 = s a_2."""
+    agent = make_agent("nnpg", [0], obs_dim=1, anchor_k=k, anchor_warmup=warmup, **SAMPLED)
+    agent.sampled.push(torch.tensor([stored]))
+    agent.critic_target = lambda obs, act: [obs * act[..., :1], obs * act[..., 1:]]
+    return agent
+
+
+def test_sampled_anchor_is_the_best_q_of_the_k_nearest():
+    """pi(s) = (0.1, 0.1) twice, s = 1 and s = -1. Chebyshev distances: A1 0.1, A2 0.2, A3 0.25,
+    A4 0.4, A5 0.7. min(Q'_1, Q'_2) at s = 1: A1 0, A2 0.1, A3 -0.05, A4 0.5, A5 -0.6; at s = -1:
+    A1 0, A2 -0.3, A3 -0.35, A4 -0.5, A5 -0.1."""
+    obs, query = torch.tensor([[[1.0], [-1.0]]]), torch.full((1, 2, 2), 0.1)
+    expected = {1: ([A1, A1], [0, 0]),
+                3: ([A2, A1], [1, 0]),  # Q'_1 alone would take A3 at s = 1
+                5: ([A4, A1], [3, 0])}  # A4 is out of reach with k = 3
+    for k, (anchors, ranks) in expected.items():
+        agent = agent_with_stub_critics(k)
+        agent.total_it = 1  # past the warm-up of 0 updates
+        anchor, dist, rank = agent.sampled_anchor(obs, query)
+        assert torch.equal(anchor, torch.tensor([anchors])), k
+        assert rank.tolist() == [ranks]
+        assert torch.equal(dist, (query - anchor).abs().amax(dim=-1))
+
+
+def test_sampled_anchor_with_fewer_distinct_actions_than_k():
+    agent = agent_with_stub_critics(3, stored=(A2, A1, A2))  # two distinct actions
+    agent.total_it = 1
+    anchor, dist, rank = agent.sampled_anchor(torch.ones(1, 1, 1), torch.full((1, 1, 2), 0.1))
+    assert torch.equal(anchor, torch.tensor([[A2]])) and rank.item() == 1
+    assert torch.isfinite(dist).all()
+
+
+def test_sampled_anchor_is_the_nearest_during_the_warmup():
+    """IRA's warm-up boundary: updates 1..anchor_warmup (total_it counts them) the nearest, from
+    update anchor_warmup + 1 on the best-Q of k."""
+    agent = agent_with_stub_critics(3, warmup=4)
+    obs, query = torch.ones(1, 1, 1), torch.full((1, 1, 2), 0.1)
+    agent.total_it = 4
+    assert torch.equal(agent.sampled_anchor(obs, query)[0], torch.tensor([[A1]]))
+    agent.total_it = 5
+    assert torch.equal(agent.sampled_anchor(obs, query)[0], torch.tensor([[A2]]))
+
+
+def test_sampled_updates_push_their_minibatch_and_switch_after_the_warmup():
+    agent = make_agent("nnpg", [0, 1], act_dim=3, nn_buffer_size=20, anchor_k=4,
+                       anchor_warmup=2, **SAMPLED)
+    ranks = []
+    for u in range(5):
+        batch = random_batch(2, 8, agent.obs_dim, agent.act_dim, seed=u)
+        ranks.append(agent.update(batch, step=u + 1)["nn_rank"])
+        assert torch.equal(agent.sampled.actions[:, (8 * u + torch.arange(8)) % 20], batch["act"])
+    assert agent.sampled.size == 20 and agent.sampled.ptr == 0
+    assert all((r == 0).all() for r in ranks[:2]) and all((r > 0).all() for r in ranks[2:])
+
+
+def test_anchor_source_executed_is_todays_nnpg():
+    """The default, and anchor_k / anchor_warmup change nothing there: bit-identical updates
+    searching the replay buffer, no FIFO, no nn_rank column."""
+    buffer = filled_replay(2, 3, 50, 83, seed=5)
+    runs = []
+    for extra in ({}, {"anchor_source": "executed", "anchor_k": 3, "anchor_warmup": 0}):
+        agent = make_agent("nnpg", [0, 1], act_dim=3, nn_buffer_size=40, nn_compile=False,
+                           **extra)
+        assert agent.hp["anchor_source"] == "executed" and agent.sampled is None
+        agent.attach_replay(buffer)
+        torch.manual_seed(0)  # the target smoothing noise
+        diags = [agent.update(random_batch(2, 8, 3, 3, seed=u), step=u + 1) for u in range(3)]
+        runs.append((diags, helpers.member_params(agent, 0), helpers.member_params(agent, 1)))
+    (d1, *p1), (d2, *p2) = runs
+    assert all(x.keys() == y.keys() == {"critic_loss", "q_mean", "actor_loss", "nn_loss",
+                                        "nn_dist", "mu"} for x, y in zip(d1, d2))
+    assert all(torch.equal(x[k], y[k]) for x, y in zip(d1, d2) for k in x)
+    assert all(torch.equal(a[k], b[k]) for a, b in zip(p1, p2) for k in a)
+
+
+def test_sampled_fifo_is_checkpointed_and_a_restored_agent_continues_identically(tmp_path):
+    from algorithms import checkpoint as ckpt
+    hp = {"nn_buffer_size": 20, "anchor_k": 3, "anchor_warmup": 4, **SAMPLED}
+    agent = make_agent("nnpg", [0, 1], act_dim=3, **hp)
+    for u in range(3):  # 24 pushes: the FIFO has wrapped
+        agent.update(random_batch(2, 8, 3, 3, seed=u), step=u + 1)
+    state = ckpt.capture(agent, (ReplayBuffer,))
+    assert state["sampled"].kind == "object"
+    assert ckpt.first_nonfinite(ckpt.tensors_in(state)) is None  # the divergence check passes
+    torch.save(state, tmp_path / "agent.pt")
+    rng = torch.get_rng_state()
+    twin = make_agent("nnpg", [0, 1], act_dim=3, **hp)
+    ckpt.restore(twin, torch.load(tmp_path / "agent.pt", weights_only=False))
+    for key in ("actions", "newest", "keys"):
+        assert torch.equal(getattr(twin.sampled, key), getattr(agent.sampled, key))
+    assert (twin.sampled.ptr, twin.sampled.size) == (agent.sampled.ptr, agent.sampled.size)
+    assert (agent.sampled.ptr, agent.sampled.size) == (4, 20)
+    outs = []
+    for a in (agent, twin):  # updates 4..6 cross the warm-up
+        torch.set_rng_state(rng)
+        diags = [a.update(random_batch(2, 8, 3, 3, seed=10 + u), step=4 + u) for u in range(3)]
+        state = ckpt.capture(a, (ReplayBuffer,))
+        outs.append((diags, [t.clone() for _, t in ckpt.tensors_in(state)],
+                     (a.sampled.newest.clone(), a.sampled.keys.clone())))
+    (d1, p1, m1), (d2, p2, m2) = outs
+    assert all(torch.equal(x[k], y[k]) for x, y in zip(d1, d2) for k in x)
+    assert (d1[-1]["nn_rank"] > 0).any()
+    assert len(p1) == len(p2) and all(torch.equal(x, y) for x, y in zip(p1, p2))
+    assert all(torch.equal(x, y) for x, y in zip(m1, m2))
+
+
+def test_sampled_run_interrupted_and_resumed_writes_the_uninterrupted_csvs(tmp_path):
+    import signal
+    from algorithms.train import TrainingInterrupted
+    hp = small_hp("nnpg", steps=400, start_steps=100, eval_every=100, eval_episodes=1,
+                  diag_every=50, checkpoint_every=200, nn_buffer_size=100, anchor_k=3,
+                  anchor_warmup=100, **SAMPLED)
+
+    def stop_at_300(step):
+        if step == 300:
+            signal.raise_signal(signal.SIGTERM)
+    train("nnpg", "ToyEnv", [0, 1], hp, tmp_path / "ref", progress=False)
+    with pytest.raises(TrainingInterrupted):
+        train("nnpg", "ToyEnv", [0, 1], hp, tmp_path / "run", progress=False, callback=stop_at_300)
+    train("nnpg", "ToyEnv", [0, 1], hp, tmp_path / "run", progress=False)
+    for seed in (0, 1):
+        for name in ("eval.csv", "diagnostics.csv"):
+            rows = []
+            for out in ("ref", "run"):
+                with open(tmp_path / out / f"seed{seed}" / name) as f:
+                    rows.append([{k: v for k, v in r.items() if k != "wall_s"}
+                                 for r in csv.DictReader(f)])
+            assert rows[0] == rows[1], (seed, name)
+            if name == "diagnostics.csv":
+                assert "nn_rank" in rows[0][0] and float(rows[0][-1]["nn_rank"]) > 0
+    record = json.loads((tmp_path / "run" / "seed0" / "run.json").read_text())
+    assert len(record["resumes"]) == 1 and record["resumes"][0]["exact"]
+
+
+def test_nnpg_sampled_members_independent(nnpg_agents_with_replay):
+    assert_members_independent("nnpg", nn_buffer_size=20, nn_chunk=16, anchor_k=3,
+                               anchor_warmup=1, **SAMPLED)
+
+
+def test_nnpg_sampled_batched_equals_separate(nnpg_agents_with_replay):
+    assert_batched_equals_separate("nnpg", nn_buffer_size=20, nn_chunk=16, anchor_k=3,
+                                   anchor_warmup=1, **SAMPLED)
+
+
 # ---- real short runs -----------------------------------------------------------------------
 @pytest.mark.parametrize("algo,columns", [("alh", {"memory_loss", "h_norm", "actor_loss"}),
                                           ("nnpg", {"mu", "nn_dist", "nn_loss", "actor_loss"})])

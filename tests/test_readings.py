@@ -68,3 +68,20 @@ def test_a_switch_added_later_with_the_old_behaviour_as_default_changes_nothing(
     assert config_difference(older, current) is None
     changed = run_config("sac", "ToyEnv", [0], {**hp, "log_prob_scale_term": False})
     assert "log_prob_scale_term" in config_difference(older, changed)
+
+
+def test_nnpg_anchor_source_switch_keeps_older_runs_and_refuses_bad_values():
+    """NNPG's anchor source (docs/alh_nnpg.md, NNPG choice 4): `executed` is the old behaviour,
+    so a run.json from before the switch is the same configuration; ranges are checked."""
+    hp = registry.resolve("nnpg", {})
+    assert (hp["anchor_source"], hp["anchor_k"], hp["anchor_warmup"]) == ("executed", 10, 4000)
+    current = run_config("nnpg", "ToyEnv", [0], hp)
+    older = json.loads(json.dumps(current))
+    for key in ("anchor_source", "anchor_k", "anchor_warmup"):
+        del older["hyperparams"][key]
+    assert config_difference(older, current) is None
+    sampled = run_config("nnpg", "ToyEnv", [0], {**hp, "anchor_source": "sampled"})
+    assert "anchor_source" in config_difference(older, sampled)
+    for key, value in (("anchor_source", "faiss"), ("anchor_k", "0"), ("anchor_warmup", "-1")):
+        with pytest.raises(registry.ConfigError, match=f"'{key}'"):
+            registry.resolve("nnpg", {key: value})
