@@ -17,6 +17,7 @@ IRA code, a FIFO of the actions of the replay-sampled minibatches (`SampledActio
 `nn_buffer_size`), where a~ is the nearest stored action for the first `anchor_warmup` updates
 and then, of the `anchor_k` nearest distinct actions, the one the target critics value most.
 """
+import math
 import sys
 
 import torch
@@ -128,39 +129,55 @@ def chebyshev_nearest_compiled(query, segments, chunk, kernel):
 
 # ---- anchor_source = sampled: the k nearest, and IRA's FIFO of sampled actions ----------------
 INF_KEY = 0x7F800000 << 32  # the key of distance +inf at index 0: after every stored action
+GROUP = 64  # consecutive candidates per group in the k-nearest search
 
 
-def chunk_k_nearest(query, cols, index, k):
-    """The k smallest keys (Chebyshev distance, index) of one chunk cols [N, A, C] with storage
-    indices index [C]: [N, B, k] int64, nearest first. A distance >= 0 has float bits that sort
-    as the distance does, so key = bits << 32 | index orders the pairs totally, ties to the
-    lower index, whatever topk does with equal values."""
+def chunk_k_nearest(query, cols, groups, k):
+    """The k smallest group keys of one chunk cols [N, A, C] of C / G groups of G consecutive
+    candidates, groups [C / G] their indices: [N, B, k] int64. A group's key is its smallest
+    Chebyshev distance's float bits << 32 | its index (a distance >= 0 has bits that sort as
+    it does), a total order with ties to the lower index, whatever topk does with equal
+    values; topk sorts C / G keys, not C."""
     d = (query[:, :, 0, None] - cols[:, None, 0, :]).abs()
     for j in range(1, query.shape[2]):
         d = torch.maximum(d, (query[:, :, j, None] - cols[:, None, j, :]).abs())
-    key = (d.view(torch.int32).to(torch.int64) << 32) | index
+    n, b, c = d.shape
+    nearest = d.view(n, b, groups.shape[0], c // groups.shape[0]).amin(dim=3)
+    key = (nearest.view(torch.int32).to(torch.int64) << 32) | groups
     return key.topk(k, dim=2, largest=False).values
 
 
-def chebyshev_k_nearest(query, segments, chunk, k, kernel=chunk_k_nearest):
-    """Exact k nearest neighbours in L-inf distance, nearest first, ties to the lower storage
-    index: (index [N, B, k] into storage, distance [N, B, k]); segments as for
-    chebyshev_nearest. Fewer than k candidates: the missing ones have distance +inf. Every
-    chunk has `chunk` columns (the last padded with +inf), so a compiled kernel compiles once
-    per shape."""
+def chebyshev_k_nearest(query, rows, chunk, k, kernel=chunk_k_nearest):
+    """Exact k nearest neighbours in L-inf distance among rows [N, C, A], nearest first, ties to
+    the lower index: (index [N, B, k] into rows, distance [N, B, k]); fewer than k rows: the
+    missing ones at distance +inf. Two stages: the k groups with the smallest keys hold the k
+    nearest candidates (a group outside them has k groups before it, each with a candidate
+    nearer than all of its own, or as near and of a lower index), then those k x G candidates
+    are searched directly. Every chunk has `chunk` columns (the last padded with +inf), so a
+    compiled kernel compiles once per shape."""
     n, b, a = query.shape
+    count, group = rows.shape[1], math.gcd(chunk, GROUP)  # groups never straddle two chunks
     best = torch.full((n, b, k), INF_KEY, dtype=torch.int64, device=query.device)
-    for rows, first in segments:
-        cols = rows.transpose(1, 2).contiguous()
-        for start in range(0, cols.shape[2], chunk):
-            piece = cols[:, :, start:start + chunk]
-            if piece.shape[2] < chunk:
-                pad = piece.new_full((n, a, chunk - piece.shape[2]), float("inf"))
-                piece = torch.cat([piece, pad], dim=2)
-            index = torch.arange(first + start, first + start + chunk, device=query.device)
-            top = kernel(query, piece, index, min(k, chunk))
-            best = torch.cat([best, top], dim=2).topk(k, dim=2, largest=False).values
-    return best & 0xFFFFFFFF, (best >> 32).to(torch.int32).view(torch.float32)
+    cols = rows.transpose(1, 2).contiguous()  # [N, A, C]: unit stride along the candidates
+    for start in range(0, count, chunk):
+        piece = cols[:, :, start:start + chunk]
+        if piece.shape[2] < chunk:
+            pad = piece.new_full((n, a, chunk - piece.shape[2]), float("inf"))
+            piece = torch.cat([piece, pad], dim=2)
+        groups = torch.arange(start // group, (start + chunk) // group, device=query.device)
+        top = kernel(query, piece, groups, min(k, chunk // group))
+        best = torch.cat([best, top], dim=2).topk(k, dim=2, largest=False).values
+    # stage 2: every candidate of the k best groups (a group at +inf holds no stored action)
+    index = ((best & 0xFFFFFFFF) * group)[..., None] + torch.arange(group, device=query.device)
+    valid = ((best < INF_KEY)[..., None] & (index < count)).reshape(n, b, k * group)
+    index = index.reshape(n, b, k * group).clamp_(max=count - 1)
+    cand = rows[torch.arange(n, device=query.device)[:, None, None], index]  # [N, B, kG, A]
+    d = (query[:, :, None, 0] - cand[..., 0]).abs()
+    for j in range(1, a):
+        d = torch.maximum(d, (query[:, :, None, j] - cand[..., j]).abs())
+    key = ((d.view(torch.int32).to(torch.int64) << 32) | index).masked_fill_(~valid, INF_KEY)
+    key = key.topk(k, dim=2, largest=False).values
+    return key & 0xFFFFFFFF, (key >> 32).to(torch.int32).view(torch.float32)
 
 
 _P1, _R1, _P2, _R2 = 2_147_483_647, 1_000_003, 2_147_483_629, 999_983  # primes < 2^31
@@ -204,15 +221,22 @@ class SampledActions:
         bits = actions.contiguous().view(torch.int32)
         keys = action_keys(bits)
         # in the push: a row with an equal row after it is an older copy
-        equal = (bits[:, :, None, :] == bits[:, None, :, :]).all(dim=-1)
-        newest = ~torch.triu(equal, diagonal=1).any(dim=-1)
-        # in the FIFO: rows whose key one of the pushed rows has, and whose bits it has too
-        sorted_keys, order = keys.sort(dim=1)
-        stored_keys = self.keys[:, :self.size].contiguous()
-        pos = torch.searchsorted(sorted_keys, stored_keys).clamp_(max=b - 1)
-        member, row = (sorted_keys.gather(1, pos) == stored_keys).nonzero(as_tuple=True)
-        pushed = order[member, pos[member, row]]
-        same = (self.actions[member, row].view(torch.int32) == bits[member, pushed]).all(dim=-1)
+        pairs = torch.triu(keys[:, :, None] == keys[:, None, :], diagonal=1)
+        member, row, later = pairs.nonzero(as_tuple=True)
+        copy = (bits[member, row] == bits[member, later]).all(dim=-1)
+        newest = torch.ones_like(keys, dtype=torch.bool)
+        newest[member[copy], row[copy]] = False
+        # in the FIFO: a table of the pushed keys' low 16 bits picks the few stored rows that
+        # may be copies (one gather, not a search per row), then keys and bits are compared
+        table = torch.zeros(keys.shape[0], 1 << 16, dtype=torch.bool, device=keys.device)
+        table.scatter_(1, keys & 0xFFFF, True)
+        member, row = table.gather(1, self.keys[:, :self.size] & 0xFFFF).nonzero(as_tuple=True)
+        key_equal = self.keys[member, row][:, None] == keys[member]  # [hits, B]
+        # the first pushed row with that key (two different pushed actions with one 62-bit key
+        # could hide a copy: odds ~1e-14 per push)
+        pushed = key_equal.int().argmax(dim=1)
+        same = key_equal.any(dim=1) & (self.actions[member, row].view(torch.int32)
+                                        == bits[member, pushed]).all(dim=-1)
         self.newest[member[same], row[same]] = False
         slots = (self.ptr + torch.arange(b, device=actions.device)) % capacity
         self.actions[:, slots] = actions
@@ -221,13 +245,12 @@ class SampledActions:
         self.ptr = (self.ptr + b) % capacity
         self.size = min(self.size + b, capacity)
 
-    def segments(self):
-        """The candidates as one piece for the searches: the filled rows, each older copy as
-        +inf (never nearer than a stored action; the stored rows stay finite, as the
-        checkpoint's non-finite check wants)."""
-        rows = self.actions[:, :self.size].masked_fill(~self.newest[:, :self.size, None],
+    def candidates(self):
+        """The searched rows [N, size, A]: the filled rows, each older copy as +inf (never
+        nearer than a stored action; the stored rows stay finite, as the checkpoint's
+        non-finite check wants)."""
+        return self.actions[:, :self.size].masked_fill(~self.newest[:, :self.size, None],
                                                         float("inf"))
-        return [(rows, 0)]
 
 
 class NNPG(TD3):
@@ -277,7 +300,8 @@ class NNPG(TD3):
         return self.replay.storage["act"][self._member_index, idx], dist
 
     def _search(self, query, segments, k=None):
-        """Nearest (k None) or k nearest, compiled where it works (one warning line if not)."""
+        """Nearest (k None, over segments) or k nearest (over rows = segments), compiled where
+        it works (one warning line if not)."""
         name = "kernel" if k is None else "k_kernel"
         kernel = compiled_kernel(name) if self.hp["nn_compile"] else None
         if kernel is not None and _get_current_dispatch_mode() is None:
@@ -306,11 +330,11 @@ class NNPG(TD3):
             raise RuntimeError("NNPG (anchor_source sampled) searches the actions of earlier "
                                "minibatches: update() pushes them; none pushed yet")
         stored, k = self.sampled.actions, self.hp["anchor_k"]
-        segments = self.sampled.segments()
+        rows = self.sampled.candidates()
         if k == 1 or self.total_it <= self.hp["anchor_warmup"]:
-            idx, dist = self._search(query, segments)
+            idx, dist = self._search(query, [(rows, 0)])
             return stored[self._member_index, idx], dist, torch.zeros_like(dist)
-        idx, dist = self._search(query, segments, k)  # [N, B, k]
+        idx, dist = self._search(query, rows, k)  # [N, B, k]
         n, b, _ = query.shape
         candidates = stored[self._member_index[:, :, None], idx]  # [N, B, k, A]
         found = torch.isfinite(dist)  # fewer than k distinct actions stored: +inf for the rest

@@ -328,7 +328,7 @@ def assert_fifo(fifo, ptr, size, rows, newest):
     assert torch.equal(fifo.actions[:, :size], torch.tensor(rows, dtype=torch.float32))
     assert fifo.newest[:, :size].tolist() == newest
     # the searched rows: the newest copies, every older copy +inf
-    searched = fifo.segments()[0][0]
+    searched = fifo.candidates()
     expected = torch.tensor(rows, dtype=torch.float32).masked_fill(
         ~torch.tensor(newest)[..., None], INF)
     assert torch.equal(searched, expected)
@@ -391,27 +391,29 @@ def brute_force_k(query, candidates, k):
     return idx, np.take_along_axis(dist, idx, axis=1)
 
 
-@pytest.mark.parametrize("chunk,k", [(7, 4), (64, 10), (512, 3), (16, 1)])
+@pytest.mark.parametrize("chunk,k", [(7, 4), (64, 10), (48, 4), (512, 3), (16, 1)])
 def test_k_nearest_equals_brute_force_with_ties(chunk, k):
-    segments, query = quantised_window_and_queries()  # a wrapped ring: [100, 300), [0, 100)
-    idx, dist = nnpg.chebyshev_k_nearest(query, segments, chunk, k)
-    storage = torch.cat([segments[1][0], segments[0][0]], dim=1)  # rows in storage order
+    segments, query = quantised_window_and_queries()
+    rows = torch.cat([segments[1][0], segments[0][0]], dim=1)  # 300 rows, many equidistant
+    rows[:, 40:50] = float("inf")  # older copies in a FIFO
+    idx, dist = nnpg.chebyshev_k_nearest(query, rows, chunk, k)
     for j in range(2):
-        ref_idx, ref_dist = brute_force_k(query[j].numpy(), storage[j].numpy(), k)
-        assert torch.equal(idx[j], torch.as_tensor(ref_idx))  # ties: the lower storage index
+        ref_idx, ref_dist = brute_force_k(query[j].numpy(), rows[j].numpy(), k)
+        assert torch.equal(idx[j], torch.as_tensor(ref_idx))  # ties: the lower index
         np.testing.assert_array_equal(dist[j].numpy(), ref_dist)
     assert k == 1 or (ref_dist[:, :-1] == ref_dist[:, 1:]).any()  # there were ties
-    fewer = nnpg.chebyshev_k_nearest(query, [(segments[1][0][:, :3], 0)], chunk, 5)[1]
+    fewer = nnpg.chebyshev_k_nearest(query, rows[:, 48:53], chunk, 5)[1]  # 2 at +inf
     assert torch.isfinite(fewer[..., :3]).all() and torch.isinf(fewer[..., 3:]).all()
 
 
 def test_compiled_k_nearest_equals_eager_with_ties():
     segments, query = quantised_window_and_queries()
+    rows = torch.cat([rows for rows, _ in segments], dim=1)
     try:
-        got = nnpg.chebyshev_k_nearest(query, segments, 64, 10, nnpg.compiled_kernel("k_kernel"))
+        got = nnpg.chebyshev_k_nearest(query, rows, 64, 10, nnpg.compiled_kernel("k_kernel"))
     except Exception as error:
         pytest.skip(f"torch.compile does not work on this machine: {type(error).__name__}")
-    ref = nnpg.chebyshev_k_nearest(query, segments, 64, 10)
+    ref = nnpg.chebyshev_k_nearest(query, rows, 64, 10)
     assert torch.equal(got[0], ref[0]) and torch.equal(got[1], ref[1])
 
 
@@ -421,10 +423,11 @@ def test_failed_compilation_of_the_k_search_falls_back_to_eager(monkeypatch, cap
     monkeypatch.setitem(nnpg._COMPILED, "k_kernel", broken_kernel)
     agent = make_agent("nnpg", [0], act_dim=3, **{**SAMPLED, "nn_compile": True})
     segments, query = quantised_window_and_queries()
-    got = agent._search(query[:1], [(rows[:1], first) for rows, first in segments], 4)
+    rows = torch.cat([rows[:1] for rows, _ in segments], dim=1)
+    got = agent._search(query[:1], rows, 4)
     assert "using the eager search" in capsys.readouterr().err
     assert nnpg._COMPILED["k_kernel"] is None
-    ref = nnpg.chebyshev_k_nearest(query[:1], [(rows[:1], f) for rows, f in segments], 8192, 4)
+    ref = nnpg.chebyshev_k_nearest(query[:1], rows, 8192, 4)
     assert torch.equal(got[0], ref[0]) and torch.equal(got[1], ref[1])
 
 
