@@ -4,12 +4,16 @@ the action window. Prints; measures nothing that a test asserts.
     python benchmarks/nnpg_search_cost.py                 # one CPU thread, HalfCheetah shapes
     python benchmarks/nnpg_search_cost.py --device cuda --threads 1
     python benchmarks/nnpg_search_cost.py --skip-part1 --obs 348 --act 17   # Humanoid shapes
+    python benchmarks/nnpg_search_cost.py --skip-part1 --skip-part2   # anchor_source sampled only
 
 Shapes: obs 17, act 6 (HalfCheetah), batch 256, hidden 256 (the paper's widths), one member.
 Part 1 times whole updates of TD3, ALH and NNPG in interleaved rounds (same process, same load);
 NNPG's window is full (nn_buffer_size actions stored). Part 2 times the search alone
 (NNPG.nearest over B = 256 policy actions), eager and compiled side by side, and a whole NNPG
-update for each window size.
+update for each window size. Part 3 times `anchor_source = sampled` (IRA's FIFO of sampled
+actions, full with distinct actions) against `executed` at the same window: the push of one
+minibatch, the anchor search during the warm-up (the nearest) and after it (best-Q of the
+anchor_k nearest, eager and compiled), and whole updates after the warm-up.
 """
 import argparse
 import statistics
@@ -21,6 +25,7 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from algorithms import registry  # noqa: E402
+from algorithms.nnpg import action_keys  # noqa: E402
 from algorithms.replay import ReplayBuffer  # noqa: E402
 
 OBS, ACT, BATCH = 17, 6, 256
@@ -125,6 +130,65 @@ def part2(args, device):
         del buffer, agents
 
 
+def fill_fifo(agent, size, device, seed=0):
+    """A full FIFO of `size` distinct uniform actions, written straight into it."""
+    fifo = agent.sampled
+    fifo.actions.uniform_(-1.0, 1.0, generator=torch.Generator(device=device).manual_seed(seed))
+    fifo.keys.copy_(action_keys(fifo.actions.view(torch.int32)))
+    fifo.newest.fill_(True)
+    fifo.ptr, fifo.size = 0, size
+
+
+def timed(function, repeats, device):
+    times = []
+    for _ in range(repeats):
+        sync(device)
+        start = time.perf_counter()
+        function()
+        sync(device)
+        times.append(time.perf_counter() - start)
+    return statistics.median(times)
+
+
+def part3(args, device):
+    """anchor_source sampled vs executed at the same window: push, searches, whole updates."""
+    size, k = int(args.window), args.anchor_k
+    print(f"\n## anchor_source sampled (FIFO of {size:.0e} distinct actions, anchor_k {k}) vs "
+          f"executed (window {size:.0e}), B = {BATCH}, act {ACT}")
+    buffer = filled_buffer(size, device, seed=1)
+    executed = make("nnpg", device, nn_buffer_size=size, nn_chunk=args.chunk)
+    executed.attach_replay(buffer)
+    sampled = {c: make("nnpg", device, anchor_source="sampled", nn_buffer_size=size,
+                       nn_chunk=args.chunk, nn_compile=c, anchor_k=k) for c in (False, True)}
+    obs = torch.randn(1, BATCH, OBS, device=device)
+    query = torch.rand(1, BATCH, ACT, device=device) * 2 - 1
+    pushed = torch.rand(1, BATCH, ACT, device=device) * 2 - 1
+    for agent in sampled.values():
+        fill_fifo(agent, size, device)
+        agent.attach_replay(buffer)
+        for phase in (0, 10**9):  # warm-up (and compilation) of both searches
+            agent.total_it = phase
+            agent.sampled_anchor(obs, query)
+    executed.nearest(query)
+    r = args.search_repeats
+    rows = [("push of one minibatch (256 actions)",
+             timed(lambda: sampled[True].sampled.push(pushed), r, device))]
+    for label, agent, phase in (("search, warm-up (nearest), compiled", sampled[True], 0),
+                                (f"search, best-Q of {k}, eager", sampled[False], 10**9),
+                                (f"search, best-Q of {k}, compiled", sampled[True], 10**9)):
+        agent.total_it = phase
+        rows.append((label, timed(lambda: agent.sampled_anchor(obs, query), r, device)))
+    rows.append(("executed: search (nearest), compiled",
+                 timed(lambda: executed.nearest(query), r, device)))
+    sampled[True].total_it = 10**9
+    rows.append(("sampled: update after the warm-up, compiled",
+                 time_updates(sampled[True], buffer, args.size_updates, device)))
+    rows.append(("executed: whole update, compiled",
+                 time_updates(executed, buffer, args.size_updates, device)))
+    for label, seconds in rows:
+        print(f"{label:<45} {seconds * 1e3:>9.1f} ms")
+
+
 def main():
     global OBS, ACT
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
@@ -139,6 +203,9 @@ def main():
     parser.add_argument("--search-repeats", type=int, default=3)
     parser.add_argument("--size-updates", type=int, default=3)
     parser.add_argument("--skip-part1", action="store_true")
+    parser.add_argument("--skip-part2", action="store_true")
+    parser.add_argument("--skip-sampled", action="store_true", help="skip part 3")
+    parser.add_argument("--anchor-k", type=int, default=10, help="anchor_k in part 3")
     parser.add_argument("--obs", type=int, default=OBS, help="observation dim (17: HalfCheetah)")
     parser.add_argument("--act", type=int, default=ACT, help="action dim (6: HalfCheetah, 17: Humanoid)")
     args = parser.parse_args()
@@ -151,7 +218,10 @@ def main():
           + f", threads {torch.get_num_threads()}")
     if not args.skip_part1:
         part1(args, device)
-    part2(args, device)
+    if not args.skip_part2:
+        part2(args, device)
+    if not args.skip_sampled:
+        part3(args, device)
     if device.type == "cuda":
         print(f"\npeak GPU memory allocated: {torch.cuda.max_memory_allocated(device) / 2**20:.0f} MiB")
 
