@@ -1,6 +1,7 @@
 # The paper's full grid (docs/workflow.md): every experiment of "Expert Behavior Prior
 # Reinforcement Learning", 10 seeds, 2M steps, evaluation every 5000 steps (10 episodes),
-# paper widths (the registry's defaults). 2120 training runs; a run of one variant on one
+# paper widths (the registry's defaults). 2380 training runs (2120 the paper's experiments, 260
+# the open readings, issue 16); a run of one variant on one
 # task with one budget is trained once and serves every experiment that uses it (EBP on
 # HalfCheetah-v5 serves gym, alpha, H, mu, decay, noise, guidance, qcvae and cost).
 #
@@ -58,6 +59,14 @@ variants:
   td3-noise0.05: {algo: td3, set: {reward_noise: 0.05}, label: "TD3 (5% noise)"}
   td3-noise0.1: {algo: td3, set: {reward_noise: 0.1}, label: "TD3 (10% noise)"}
   ebp-kl: {algo: ebp, set: {guidance: kl}, label: "EBP (w/ KL)"}
+  # the readings the paper leaves open (issue 16; docs/choices.md, docs/sac_bac.md,
+  # docs/alh_nnpg.md): each could change a conclusion of the paper, so the grid runs both ways
+  nnpg-sampled: {algo: nnpg, set: {anchor_source: sampled}, label: "NNPG (IRA: sampled anchors)"}
+  nnpg-whole: {algo: nnpg, set: {nn_buffer_size: 1000000}, label: "NNPG (whole buffer)"}
+  ddpg-nosmooth: {algo: ddpg, set: {policy_noise: 0.0}, label: "DDPG (no target smoothing)"}
+  ebp_ddpg-nosmooth: {algo: ebp_ddpg, set: {policy_noise: 0.0}, label: "EBP(DDPG) (no target smoothing)"}
+  sac-noscale: {algo: sac, set: {log_prob_scale_term: false}, label: "SAC (no scale term)"}
+  sac-batchstart: {algo: sac, set: {update_start: batch}, label: "SAC (updates from one batch)"}
 
 experiments:
   gym:
@@ -155,3 +164,33 @@ experiments:
     budget: *budget
     tables: [runtime]
     runtime_paper: tables/paper/runtime.csv
+  # the readings: NNPG's anchor set where the paper says it fails to learn, DDPG's target
+  # smoothing wherever DDPG and EBP(DDPG) are compared, SAC's scale term and update start where
+  # they matter most (Humanoid: bounds 0.4; InvertedPendulum: bounds 3, short runs)
+  readings_nnpg:
+    description: "NNPG's anchor set: executed actions (2e5 window), IRA's sampled FIFO, the whole buffer"
+    variants: [nnpg, nnpg-sampled, nnpg-whole]
+    tasks: [BipedalWalker-v3, InvertedDoublePendulum-v5, InvertedPendulum-v5]
+    seeds: *seeds
+    budget: *budget
+    tables: [results]
+    figures: [learning_curves]
+    results_steps: [200000, 1000000, 2000000]
+  readings_ddpg:
+    description: "DDPG's target policy smoothing: the Table's (0.2, clip 0.5) or none (OurDDPG)"
+    variants: [ddpg, ddpg-nosmooth, ebp_ddpg, ebp_ddpg-nosmooth]
+    tasks: [HalfCheetah-v5, Ant-v5, Hopper-v5, Walker2d-v5, Humanoid-v5, BipedalWalker-v3, InvertedDoublePendulum-v5, InvertedPendulum-v5]
+    seeds: *seeds
+    budget: *budget
+    tables: [results]
+    figures: [learning_curves]
+    results_steps: [200000, 1000000, 2000000]
+  readings_sac:
+    description: "SAC's -sum log(scale) term and its first update"
+    variants: [sac, sac-noscale, sac-batchstart]
+    tasks: [Humanoid-v5, InvertedPendulum-v5]
+    seeds: *seeds
+    budget: *budget
+    tables: [results]
+    figures: [learning_curves]
+    results_steps: [200000, 1000000, 2000000]

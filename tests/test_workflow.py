@@ -173,7 +173,10 @@ def paper_train_runs() -> int:
     toy       (EBP, TD3) x ToyEnv x 10                                         =  20
     qcvae     EBP on HalfCheetah, Ant: gym's runs                              =   0
     cost      the 8 algorithms on HalfCheetah: gym's runs                      =   0
-    total                                                                      2120
+    readings  NNPG sampled anchors, whole buffer x 3 tasks x 10                =  60
+              DDPG, EBP(DDPG) without target smoothing x 8 Gym tasks x 10      = 160
+              SAC without the scale term, from one batch x 2 tasks x 10        =  40
+    total                                                                      2380
     """
     algos = ["ddpg", "td3", "sac", "bac", "alh", "nnpg", "ebp_ddpg", "ebp"]
     gym = ["HalfCheetah-v5", "Ant-v5", "Hopper-v5", "Walker2d-v5", "Humanoid-v5",
@@ -216,11 +219,19 @@ def paper_train_runs() -> int:
     add("ebp", ablation)                 # Q-value evolution
     for a in algos:
         add(a, ["HalfCheetah-v5"])       # runtime and memory
+    fails = ["BipedalWalker-v3", "InvertedDoublePendulum-v5", "InvertedPendulum-v5"]
+    add("nnpg", fails, anchor_source="sampled")
+    add("nnpg", fails, nn_buffer_size=1_000_000)
+    add("ddpg", gym, policy_noise=0.0)
+    add("ebp_ddpg", gym, policy_noise=0.0)
+    add("sac", ["Humanoid-v5", "InvertedPendulum-v5"], log_prob_scale_term=False)
+    add("sac", ["Humanoid-v5", "InvertedPendulum-v5"], update_start="batch")
     return len(runs)
 
 
 def test_paper_grid_arithmetic():
-    assert paper_train_runs() == 640 + 360 + 640 + 80 + 60 + 60 + 60 + 120 + 80 + 20 == 2120
+    assert paper_train_runs() == (640 + 360 + 640 + 80 + 60 + 60 + 60 + 120 + 80 + 20
+                                  + 60 + 160 + 40) == 2380
 
 
 def test_paper_dag_builds_with_every_run_once(tmp_path):
@@ -230,14 +241,15 @@ def test_paper_dag_builds_with_every_run_once(tmp_path):
     counts = job_counts(result.stdout)
     assert counts["train"] == paper_train_runs()
     # one tidy table per experiment; every table and figure kind of the paper
-    assert counts["tidy"] == 12
-    for rule in ("table_hyperparameters", "table_results", "table_results_vs_paper",
+    assert counts["tidy"] == 15
+    assert counts["table_results"] == 4              # gym and the three readings
+    for rule in ("table_hyperparameters", "table_results_vs_paper",
                  "table_runtime", "figure_toy_profile", "figure_q_values",
                  "figure_probability_of_improvement", "figure_aggregate_metrics",
                  "figure_performance_profiles"):
         assert counts[rule] == 1, rule
     assert counts["figure_ablation"] == 5            # alpha, H, mu, decay, noise
-    assert counts["figure_learning_curves"] == 4     # gym, pybullet, dmc, guidance
+    assert counts["figure_learning_curves"] == 7     # gym, pybullet, dmc, guidance, readings
 
 
 def test_smoke_dag_groups_seeds(tmp_path):
