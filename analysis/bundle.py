@@ -518,6 +518,9 @@ def _cli(argv=None):
     ex.add_argument("--experiments", nargs="+", help="tidy tables of these experiments only")
     ex.add_argument("--config", nargs="+", default=[], help="config file(s) the runs were made with")
     ex.add_argument("--licence", default=LICENCE)
+    ex.add_argument("--overwrite", action="store_true",
+                    help="replace OUT if it exists (default: refuse; a bundle may be all that is "
+                         "left of its runs)")
     for name in ("verify", "list"):
         sub.add_parser(name, help=f"{name} BUNDLE.zip").add_argument("bundle")
     args = parser.parse_args(argv)
@@ -528,6 +531,8 @@ def _cli(argv=None):
                     raise BundleError(f"config file {cfg} not found")
             if not Path(args.results).is_dir():
                 raise BundleError(f"results folder {args.results} not found")
+            if Path(args.out).exists() and not args.overwrite:
+                raise BundleError(f"{args.out} exists; pass --overwrite to replace it")
             m = export_bundle(args.results, args.out, args.config, args.variants, args.tasks,
                               experiments=args.experiments, licence=args.licence,
                               seeds=args.seeds)

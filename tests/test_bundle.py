@@ -267,6 +267,11 @@ def test_cli_exports_verifies_and_names_a_fault(results, tmp_path):
     assert done.returncode == 0 and "3 runs" in done.stdout, done.stderr
     done = subprocess.run(run + ["verify", str(out)], cwd=ROOT, capture_output=True, text=True)
     assert done.returncode == 0 and ": OK, 3 runs" in done.stdout
+    before = out.read_bytes()
+    done = subprocess.run(run + ["export", str(results), str(out), "--seeds", "0"], cwd=ROOT,
+                          capture_output=True, text=True)
+    assert done.returncode == 1 and "exists; pass --overwrite" in done.stderr
+    assert out.read_bytes() == before
     bad = rewrite(out, tmp_path / "bad.zip",
                   lambda n, d: d + b"x" if n.endswith("run.json") else d)
     done = subprocess.run(run + ["verify", str(bad)], cwd=ROOT, capture_output=True, text=True)
