@@ -20,7 +20,7 @@ from pathlib import Path
 
 import yaml
 
-from .io import write_text
+from .io import read_bytes, write_text
 
 KIND_CAPTIONS = {
     "results": "Mean ± std over seeds of the evaluation return at each step (best in bold); "
@@ -150,7 +150,7 @@ def provenance(run_jsons) -> dict:
     commits, versions, devices, statuses = Counter(), Counter(), Counter(), Counter()
     for path in run_jsons:
         try:
-            run = json.loads(Path(path).read_text())
+            run = json.loads(read_bytes(path).decode())
         except (OSError, ValueError):
             statuses["unreadable run.json"] += 1
             continue

@@ -461,6 +461,11 @@ class Plan:
                 config_error(f"variant '{p.variant}': {self.uninstalled[p.variant]}; and no "
                              f"bundle of imports holds its run on {p.task}, seed {p.seed}")
 
+    def imported_run_jsons(self):
+        """run.json of every run the config takes from a bundle (bundle!/member paths)."""
+        return sorted({f"{s.run.location}/run.json" for s in self.sources.values()
+                       if s.kind == "bundle"})
+
     def imported(self, task, variant, tag, group):
         """True when every seed of the group comes from a bundle: no train job for it."""
         return all(getattr(self.sources.get((task, variant, tag, s)), "kind", None) == "bundle"

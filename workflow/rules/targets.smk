@@ -52,6 +52,7 @@ rule report:
         results=lambda wildcards, output: str(Path(output[0]).parents[1]),
         config=config,
         captions=repo_path("tables/paper/captions.yaml"),
+        imported=PLAN.imported_run_jsons(),
     log:
         f"{RESULTS}/logs/report.log",
     conda:
