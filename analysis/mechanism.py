@@ -21,6 +21,7 @@ import numpy as np
 import pandas as pd
 
 from .claims import interval, mean_over_tasks
+from .io import read_bytes
 from .tables import markdown_table
 
 LATE_FRACTION = 0.25
@@ -60,7 +61,8 @@ def per_run(diagnostics: pd.DataFrame, tidy: pd.DataFrame) -> pd.DataFrame:
 
 def _ms_per_update(run_dir) -> float:
     try:
-        record = json.loads((Path(run_dir) / "run.json").read_text())
+        # the run may be inside a bundle (analysis.io reads it in place)
+        record = json.loads(read_bytes(Path(run_dir) / "run.json").decode())
         speed = record.get("updates_per_s")
         return 1000.0 / speed if speed else np.nan
     except (OSError, TypeError, ValueError):

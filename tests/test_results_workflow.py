@@ -15,15 +15,23 @@ from tests.test_workflow import job_counts, snakemake
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = {
     "analysis": {"target": "td3", "poi_reps": 50, "aggregate_reps": 50, "profile_reps": 50},
-    "variants": {"td3": {"algo": "td3"}, "ddpg": {"algo": "ddpg"}},
-    "train": {"set": {"hidden": 16, "batch_size": 8, "eval_episodes": 1}},
+    "variants": {"td3": {"algo": "td3"}, "ddpg": {"algo": "ddpg"},
+                 "ebp": {"algo": "ebp", "set": {"cvae_hidden": 16}}},
+    "train": {"set": {"hidden": 16, "batch_size": 8, "eval_episodes": 1, "diag_every": 20}},
     "experiments": {"e": {"variants": ["td3", "ddpg"], "tasks": ["ToyEnv"], "seeds": [0, 1],
                           "budget": {"steps": 120, "eval_every": 60, "start_steps": 50},
                           "tables": ["results", "runtime"],
-                          "figures": ["learning_curves", "probability_of_improvement"]}},
+                          "figures": ["learning_curves", "probability_of_improvement"]},
+                    # the tables and figures that read diagnostics and run.json
+                    "m": {"variants": ["ebp"], "tasks": ["ToyEnv"], "seeds": [0],
+                          "budget": {"steps": 120, "eval_every": 60, "start_steps": 50},
+                          "tables": ["mechanism"], "figures": ["mechanism", "q_values",
+                                                               "toy_profile"]}},
 }
 TABLES = ["tables/e_results.csv", "tables/e_runtime.csv", "tables/claims.csv",
-          "figures/e_learning_curves.csv", "figures/probability_of_improvement.csv"]
+          "tables/m_mechanism.csv", "figures/e_learning_curves.csv",
+          "figures/probability_of_improvement.csv", "figures/m_mechanism.csv",
+          "figures/m_q_values.csv", "figures/m_toy_profile.csv"]
 
 
 def write_config(folder: Path, **extra) -> Path:
