@@ -151,26 +151,13 @@ def snapshot(results, out, reps=2000, seed=0):
     mechanism and q_values figures, and a copy of every run's eval.csv, diagnostics.csv and
     run.json under OUT/runs (small: commit them). The workflow builds the same tables once every
     run has finished (config/mechanism.yaml); this is for a study still under way."""
-    import shutil
-
     from . import figures
+    from .snapshot import collect
     from .tidy import load_diagnostics, load_runs
 
-    results, out = Path(results), Path(out)
-    records = []
-    for run_dir in sorted(results.glob("runs/*/*/*/seed*")):
-        task, variant, budget = run_dir.parts[-4:-1]
-        if not (run_dir / "eval.csv").is_file():
-            continue
-        experiment = "screening" if "-start" in budget else "mechanism"
-        records.append({"experiment": experiment, "suite": "gym", "task": task,
-                        "variant": variant, "algo": "ebp", "seed": int(run_dir.name[4:]),
-                        "run_dir": str(run_dir)})
-        copy = out / "runs" / task / variant / budget / run_dir.name
-        copy.mkdir(parents=True, exist_ok=True)
-        for name in ("eval.csv", "diagnostics.csv", "run.json"):
-            if (run_dir / name).is_file():
-                shutil.copyfile(run_dir / name, copy / name)
+    out = Path(out)
+    records = collect(results, out, lambda budget: "screening" if "-start" in budget
+                      else "mechanism")
     tidy, diagnostics = load_runs(records), load_diagnostics(records)
     for experiment in sorted({r["experiment"] for r in records}):
         t = tidy[tidy["experiment"] == experiment]

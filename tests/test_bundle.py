@@ -302,3 +302,17 @@ def test_the_suite_is_licensed_and_citable():
     cff = yaml.safe_load((ROOT / "CITATION.cff").read_text())
     assert cff["license"] == "MIT" and cff["cff-version"] == "1.2.0"
     assert cff["references"][0]["title"] == "Expert Behavior Prior Reinforcement Learning"
+
+
+def test_a_snapshot_copies_the_runs_and_tabulates_each_budget(results, tmp_path):
+    from analysis.snapshot import snapshot
+
+    records = snapshot(results, tmp_path / "snap")
+    assert len(records) == 3
+    copied = tmp_path / "snap" / "runs" / "ToyEnv" / "td3" / TAG / "seed1"
+    for name in B.RUN_FILES:
+        assert (copied / name).read_bytes() == (results / "runs" / "ToyEnv" / "td3" / TAG /
+                                                "seed1" / name).read_bytes()
+    table = pd.read_csv(tmp_path / "snap" / f"{TAG}_results.csv")
+    assert table["n_seeds"].tolist() == [2] and table["step"].tolist() == [120]
+    assert (tmp_path / "snap" / "steps240-eval60-start50_learning_curves.png").is_file()

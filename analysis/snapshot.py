@@ -1,0 +1,76 @@
+"""A study still under way, as it stands: whatever runs exist under RESULTS/runs (finished or
+not; the tables say which) -> a copy of every run's small files under OUT/runs (commit them: a
+session may end before the study does) and, per budget folder, a results table and learning
+curves. The workflow builds the same tables once every run of a config has finished.
+
+    python -m analysis.snapshot results/readings docs/readings
+
+(EBP's mechanism study has its own, `python -m analysis.mechanism`, built on `collect`.)
+"""
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+from algorithms.io import write_atomic
+
+RUN_FILES = ("eval.csv", "diagnostics.csv", "run.json", "value_profile.csv")
+
+
+def collect(results, out=None, experiment_of=lambda budget: budget) -> list[dict]:
+    """analysis.tidy records of every seed folder under RESULTS/runs/<task>/<variant>/<budget>/
+    that holds an eval.csv; with `out`, each run's small files are copied (atomically) to
+    OUT/runs/... as well. experiment_of(budget folder) names the record's experiment."""
+    import envs
+
+    results = Path(results)
+    records = []
+    for run_dir in sorted(results.glob("runs/*/*/*/seed*")):
+        task, variant, budget = run_dir.parts[-4:-1]
+        if not (run_dir / "eval.csv").is_file():
+            continue
+        try:
+            algo = json.loads((run_dir / "run.json").read_text()).get("algo", variant)
+        except (OSError, ValueError):
+            algo = variant
+        records.append({"experiment": experiment_of(budget), "suite": envs.suite_of(task),
+                        "task": task, "variant": variant, "algo": algo,
+                        "seed": int(run_dir.name[4:]), "run_dir": str(run_dir)})
+        if out is not None:
+            for name in RUN_FILES:
+                if (run_dir / name).is_file():
+                    data = (run_dir / name).read_bytes()
+                    write_atomic(Path(out) / "runs" / task / variant / budget / run_dir.name / name,
+                                 lambda f, data=data: f.write(data), mode="wb")
+    return records
+
+
+def snapshot(results, out) -> list[dict]:
+    """Per budget folder: OUT/<budget>_results.{md,tex,csv} at the budget's last step, and
+    OUT/<budget>_learning_curves.{pdf,png,csv}."""
+    from . import figures
+    from .tables import results_table
+    from .tidy import load_runs
+
+    records = collect(results, out)
+    tidy = load_runs(records)
+    for budget in sorted({r["experiment"] for r in records}):
+        t = tidy[tidy["experiment"] == budget]
+        steps = int(budget.split("-")[0].removeprefix("steps"))
+        variants, tasks = list(dict.fromkeys(t["variant"])), list(dict.fromkeys(t["task"]))
+        results_table(t, steps=[steps], variants=variants, tasks=tasks,
+                      out_prefix=Path(out) / f"{budget}_results")
+        figures.learning_curve_grid(t, Path(out) / f"{budget}_learning_curves", tasks=tasks,
+                                    variants=variants)
+    return records
+
+
+if __name__ == "__main__":
+    if len(sys.argv) != 3:
+        sys.exit("usage: python -m analysis.snapshot RESULTS OUT (e.g. results/readings "
+                 "docs/readings)")
+    if not Path(sys.argv[1], "runs").is_dir():
+        sys.exit(f"error: {sys.argv[1]} has no runs/ folder")
+    done = snapshot(sys.argv[1], sys.argv[2])
+    print(f"{len(done)} runs summarised into {sys.argv[2]}")
