@@ -7,6 +7,7 @@ import csv
 import errno
 import json
 import os
+import subprocess
 import tempfile
 from pathlib import Path
 
@@ -85,3 +86,13 @@ def write_csv_atomic(path, columns, rows):
 
 def write_json_atomic(path, obj):
     return write_atomic(path, lambda f: json.dump(obj, f, indent=1, default=str))
+
+
+def git_commit():
+    """The commit of this code (recorded in run.json, bundles and provenance sidecars), or None
+    outside a git checkout."""
+    try:
+        return subprocess.run(["git", "rev-parse", "HEAD"], cwd=Path(__file__).parent,
+                              capture_output=True, text=True, check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return None

@@ -18,7 +18,6 @@ import errno
 import random
 import resource
 import signal
-import subprocess
 import threading
 import sys
 import time
@@ -32,6 +31,7 @@ import envs
 from algorithms import checkpoint as ckpt
 from algorithms import registry
 from algorithms.checkpoint import CheckpointError, CheckpointStore
+from algorithms.io import git_commit
 from algorithms.outputs import DiagnosticsMeter, SeedOutput, write_value_profile
 from algorithms.progress import Progress
 from algorithms.replay import ReplayBuffer
@@ -163,14 +163,6 @@ def versions() -> dict:
         except metadata.PackageNotFoundError:
             out[name] = None
     return out
-
-
-def git_commit():
-    try:
-        return subprocess.run(["git", "rev-parse", "HEAD"], cwd=Path(__file__).parent,
-                              capture_output=True, text=True, check=True).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return None
 
 
 def peak_memory_mb(device):

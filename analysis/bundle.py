@@ -33,7 +33,7 @@ import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from algorithms.io import write_atomic
+from algorithms.io import git_commit, write_atomic
 
 from .io import BUNDLE_SEP
 
@@ -154,24 +154,6 @@ def find_runs(results, variants=None, tasks=None, run_dirs=None, seeds=None) -> 
     return out
 
 
-def git_commit(repo: Path) -> str:
-    head = repo / ".git" / "HEAD"
-    try:
-        ref = head.read_text().strip()
-        if ref.startswith("ref: "):
-            target = repo / ".git" / ref[5:]
-            if target.is_file():
-                return target.read_text().strip()
-            packed = repo / ".git" / "packed-refs"
-            for line in packed.read_text().splitlines() if packed.is_file() else []:
-                if line.endswith(ref[5:]):
-                    return line.split()[0]
-            return "unknown"
-        return ref
-    except OSError:
-        return "unknown"
-
-
 def export_bundle(results, out, configs=(), variants=None, tasks=None, run_dirs=None,
                   experiments=None, licence=LICENCE, seeds=None) -> dict:
     """Write one bundle of a results folder to `out` (atomically) and return its manifest.
@@ -211,7 +193,6 @@ def export_bundle(results, out, configs=(), variants=None, tasks=None, run_dirs=
     for cfg in configs:
         files[f"config/{Path(cfg).name}"] = Path(cfg).read_bytes()
     checksums = {name: sha256(data) for name, data in sorted(files.items())}
-    repo = Path(__file__).resolve().parents[1]
     versions = sorted({json.dumps(json.loads(files[f"{e['dir']}/run.json"]).get("versions", {}),
                                   sort_keys=True) for e in entries})
     manifest = {
@@ -221,7 +202,7 @@ def export_bundle(results, out, configs=(), variants=None, tasks=None, run_dirs=
         "host": socket.gethostname(),
         "platform": platform.platform(),
         "exported_from": str(results),
-        "exported_by_commit": git_commit(repo),
+        "exported_by_commit": git_commit() or "unknown",
         "licence": licence,
         "citation": CITATION,
         "filter": {"variants": sorted(variants or []), "tasks": sorted(tasks or []),

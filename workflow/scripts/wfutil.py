@@ -35,9 +35,8 @@ def write_sources(snakemake):
     beside PREFIX.md / .pdf, from the tidy tables among the rule's inputs."""
     import os
 
-    from analysis.bundle import git_commit
+    from algorithms.io import git_commit
     from analysis.provenance import write_sidecar
 
-    repo = Path(snakemake.scriptdir).resolve().parents[1]
     prefix = os.path.splitext(snakemake.output[0])[0]
-    write_sidecar(prefix, list(snakemake.input), code_commit=git_commit(repo))
+    write_sidecar(prefix, list(snakemake.input), code_commit=git_commit())
