@@ -166,6 +166,7 @@ def export_bundle(results, out, configs=(), variants=None, tasks=None, run_dirs=
                           "matches; nothing to export")
     files = {}        # member name -> bytes
     entries = []
+    versions = set()  # the runs' package versions, each as canonical JSON
     for rel in runs:
         task, variant, tag, group = _run_parts(rel)
         shas = {}
@@ -176,6 +177,7 @@ def export_bundle(results, out, configs=(), variants=None, tasks=None, run_dirs=
                 files[f"{rel.as_posix()}/{name}"] = data
                 shas[name] = sha256(data)
         run = json.loads(files[f"{rel.as_posix()}/run.json"])
+        versions.add(json.dumps(run.get("versions", {}), sort_keys=True))
         bench = f"benchmarks/train/{task}/{variant}/{tag}/{group}.tsv"
         if (results / bench).is_file():
             files.setdefault(bench, (results / bench).read_bytes())
@@ -193,8 +195,6 @@ def export_bundle(results, out, configs=(), variants=None, tasks=None, run_dirs=
     for cfg in configs:
         files[f"config/{Path(cfg).name}"] = Path(cfg).read_bytes()
     checksums = {name: sha256(data) for name, data in sorted(files.items())}
-    versions = sorted({json.dumps(json.loads(files[f"{e['dir']}/run.json"]).get("versions", {}),
-                                  sort_keys=True) for e in entries})
     manifest = {
         "schema": SCHEMA,
         "id": manifest_id(checksums),
@@ -209,7 +209,7 @@ def export_bundle(results, out, configs=(), variants=None, tasks=None, run_dirs=
                    "experiments": sorted(experiments or []),
                    "seeds": sorted(seeds) if seeds is not None else []},
         "commits": sorted({str(e["commit"]) for e in entries}),
-        "versions": [json.loads(v) for v in versions],
+        "versions": [json.loads(v) for v in sorted(versions)],
         "runs": entries,
         "files": checksums,
     }

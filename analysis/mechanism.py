@@ -176,8 +176,6 @@ def snapshot(results, out, reps=2000, seed=0):
 if __name__ == "__main__":
     import sys
 
-    if len(sys.argv) != 3:
-        sys.exit("usage: python -m analysis.mechanism RESULTS OUT (e.g. results/mechanism "
-                 "docs/ebp_mechanism)")
-    done = snapshot(sys.argv[1], sys.argv[2])
-    print(f"{len(done)} runs summarised into {sys.argv[2]}")
+    from .snapshot import main
+
+    main(sys.argv[1:], snapshot, "analysis.mechanism", "results/mechanism docs/ebp_mechanism")

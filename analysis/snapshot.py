@@ -66,11 +66,15 @@ def snapshot(results, out) -> list[dict]:
     return records
 
 
+def main(argv, snapshot_fn=snapshot, prog="analysis.snapshot", example="results/readings docs/readings"):
+    """The command line of a snapshot: PROG RESULTS OUT; one error line on bad arguments."""
+    if len(argv) != 2:
+        sys.exit(f"usage: python -m {prog} RESULTS OUT (e.g. {example})")
+    if not Path(argv[0], "runs").is_dir():
+        sys.exit(f"error: {argv[0]} has no runs/ folder")
+    done = snapshot_fn(argv[0], argv[1])
+    print(f"{len(done)} runs summarised into {argv[1]}")
+
+
 if __name__ == "__main__":
-    if len(sys.argv) != 3:
-        sys.exit("usage: python -m analysis.snapshot RESULTS OUT (e.g. results/readings "
-                 "docs/readings)")
-    if not Path(sys.argv[1], "runs").is_dir():
-        sys.exit(f"error: {sys.argv[1]} has no runs/ folder")
-    done = snapshot(sys.argv[1], sys.argv[2])
-    print(f"{len(done)} runs summarised into {sys.argv[2]}")
+    main(sys.argv[1:])

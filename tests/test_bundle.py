@@ -316,3 +316,14 @@ def test_a_snapshot_copies_the_runs_and_tabulates_each_budget(results, tmp_path)
     table = pd.read_csv(tmp_path / "snap" / f"{TAG}_results.csv")
     assert table["n_seeds"].tolist() == [2] and table["step"].tolist() == [120]
     assert (tmp_path / "snap" / "steps240-eval60-start50_learning_curves.png").is_file()
+
+
+@pytest.mark.parametrize("module", ["analysis.snapshot", "analysis.mechanism"])
+def test_a_snapshot_of_a_folder_without_runs_stops_in_one_line(module, tmp_path):
+    result = subprocess.run([sys.executable, "-m", module, str(tmp_path / "none"),
+                             str(tmp_path / "out")], capture_output=True, text=True, cwd=ROOT)
+    assert result.returncode != 0
+    assert result.stderr.strip() == f"error: {tmp_path / 'none'} has no runs/ folder"
+    assert not (tmp_path / "out").exists()
+    usage = subprocess.run([sys.executable, "-m", module], capture_output=True, text=True, cwd=ROOT)
+    assert usage.returncode != 0 and usage.stderr.startswith(f"usage: python -m {module} RESULTS OUT")
