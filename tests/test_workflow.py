@@ -349,3 +349,56 @@ def test_a_plugin_from_outside_the_repository_runs_through_the_workflow(tmp_path
     assert "TD3-LN" in (results / "tables" / "hyperparameters.md").read_text()
     poi = (results / "figures" / "probability_of_improvement.csv").read_text()
     assert "gym,ln,td3," in poi and "gym,td3,ln," in poi
+
+
+def test_a_run_stopped_behind_snakemakes_back_is_named_and_resumes_once_its_run_json_goes(tmp_path):
+    """The state a signal to a job's shell and training process leaves (docs/checkpoint.md,
+    "Stopping one job by hand"): run.json `running` with `interrupted`, a checkpoint, no
+    Snakemake record. Snakemake takes the outputs as done; the plan names the run in one warning
+    line, and deleting run.json makes the job resume from the checkpoint."""
+    import json
+    import signal
+    import time
+
+    steps, sets = 2000, {"hidden": 16, "batch_size": 8, "eval_episodes": 1,
+                         "checkpoint_every": 200}
+    cfg = {"variants": {"td3": {"algo": "td3"}}, "train": {"set": sets},
+           "experiments": {"e": {"variants": ["td3"], "tasks": ["ToyEnv"], "seeds": [0],
+                                 "budget": {"steps": steps, "eval_every": 1000,
+                                            "start_steps": 50}}}}
+    config = tmp_path / "config.yaml"
+    config.write_text(yaml.safe_dump(cfg))
+    workdir = tmp_path / "wd"
+    group = workdir / "results" / "runs" / "ToyEnv" / "td3" / f"steps{steps}-eval1000-start50"
+    # the job's own command, run by hand and stopped by SIGTERM after its first checkpoint
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "algorithms.train", "--algo", "td3", "--task", "ToyEnv", "--seed",
+         "0", "--steps", str(steps), "--out", str(group), "--threads", "1",
+         "--set", *[f"{k}={v}" for k, v in {**sets, "eval_every": 1000, "start_steps": 50}.items()]],
+        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 120
+    while not list((group / "checkpoint").glob("ckpt-*.pt")) and proc.poll() is None:
+        assert time.time() < deadline, "no checkpoint within 120 s"
+        time.sleep(0.02)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 143, err
+    record = json.loads((group / "seed0" / "run.json").read_text())
+    assert record["status"] == "running" and record["interrupted"]["signal"] == "SIGTERM"
+
+    target = f"results/runs/ToyEnv/td3/steps{steps}-eval1000-start50/seed0/run.json"
+    dry = snakemake(target, "-n", "--quiet", "rules", f"--configfile={config}", workdir=workdir)
+    assert dry.returncode == 0, dry.stderr[-2000:]
+    assert "train" not in job_counts(dry.stdout)  # the trap: the outputs look done
+    warnings = [line for line in dry.stderr.splitlines() if line.startswith("warning: ")]
+    assert len(warnings) == 1, dry.stderr[-2000:]
+    assert f"results/runs/ToyEnv/td3/steps{steps}-eval1000-start50/seed0" in warnings[0]
+    assert f"SIGTERM at step {record['interrupted']['step']}" in warnings[0]
+
+    (group / "seed0" / "run.json").unlink()
+    done = snakemake(target, "--cores", "1", f"--configfile={config}", workdir=workdir)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert "warning: " not in done.stderr
+    finished = json.loads((group / "seed0" / "run.json").read_text())
+    assert finished["status"] == "finished" and len(finished["resumes"]) == 1
+    assert finished["resumes"][0]["step"] == record["interrupted"]["step"]

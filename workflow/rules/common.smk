@@ -155,6 +155,7 @@ class Plan:
         self._check_experiments()
         self._check_variants()
         self._build_runs()
+        self._warn_stopped_runs()
         self._check_pools()
         self._load_imports()
         self._load_curves()
@@ -374,6 +375,28 @@ class Plan:
             for g in groups:
                 for s in g:
                     self.seed_dirs[key + (s,)] = self.seed_dir(*key, g, s)
+
+    def _warn_stopped_runs(self):
+        """A run stopped by a signal after Snakemake forgot its job (its shell died first:
+        docs/checkpoint.md, "Stopping one job by hand") has outputs Snakemake takes as done, so
+        it would never resume. run.json tells: status "running" with an `interrupted` record,
+        which a resumed process never carries (it restarts from the checkpoint's record)."""
+        stopped = []
+        for seed_dir in self.seed_dirs.values():
+            try:
+                record = json.loads(Path(seed_dir, "run.json").read_text())
+            except (OSError, ValueError):
+                continue
+            if (isinstance(record, dict) and record.get("status") == "running"
+                    and isinstance(record.get("interrupted"), dict)):
+                stopped.append((seed_dir, record["interrupted"]))
+        if stopped:
+            where, info = stopped[0]
+            more = f" and {len(stopped) - 1} more" if len(stopped) > 1 else ""
+            print(f"warning: {len(stopped)} run(s) stopped by a signal look finished to "
+                  f"Snakemake and will not resume: {where} ({info.get('signal')} at step "
+                  f"{info.get('step')}){more}; delete their run.json (the checkpoint stays) "
+                  "and rerun to resume them (docs/checkpoint.md)", file=sys.stderr)
 
     def group_dir(self, task, variant, tag, group):
         base = f"{self.root}/runs/{task}/{variant}/{tag}"
