@@ -7,8 +7,8 @@
 #
 # Cost on this 2-core CPU (one seed-run per core; measured wall is ~2x the single-process
 # ms/update of docs/performance.md when both cores train):
-#   sac_scale, sac_update_start   SAC, 30k steps (start 1e4)            ~10 min per seed-run
-#   ddpg_smoothing                DDPG, 50k steps (start 1e4)           ~10 min per seed-run
+#   sac_scale, sac_update_start   SAC, 30k steps (start 1e4)            5-9 min (Humanoid 8-36)
+#   ddpg_smoothing                DDPG, 50k steps (start 25e3, the Table) ~6 min per seed-run
 #   nnpg_anchor                   NNPG, 30k-100k steps (start 1e4)      ~1-5 h per seed-run
 # Every train job checkpoints every 5000 steps: rerun the same command with --rerun-incomplete.
 
