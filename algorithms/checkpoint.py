@@ -401,9 +401,75 @@ def file_digest(path, chunk=1 << 22):
     return h.hexdigest()
 
 
+def group_folder(out, seeds) -> Path:
+    """DIR/checkpoint/seed{S} (or seeds{a}-{b}-...): one folder per process's seed group, so
+    processes that train other seeds into the same DIR (the workflow's seeds_per_job = 1) never
+    share, overwrite or discard each other's checkpoints."""
+    seeds = list(seeds)
+    name = f"seed{seeds[0]}" if len(seeds) == 1 else "seeds" + "-".join(map(str, seeds))
+    return Path(out) / "checkpoint" / name
+
+
+def group_seeds(name: str):
+    """The seeds a group folder's name stands for (group_folder's inverse), or None."""
+    m = re.match(r"^seeds?(\d+(?:-\d+)*)$", name)
+    return [int(x) for x in m.group(1).split("-")] if m else None
+
+
+def checkpoints_of_other_groups(out, seeds):
+    """[(folder, its seeds)] of the other seed groups under DIR/checkpoint/ that hold a
+    checkpoint or divergence marker of one of these seeds: a process of these seeds would
+    retrain a run that has a checkpoint of its own (a flat-layout one counts too)."""
+    root, mine = Path(out) / "checkpoint", set(seeds)
+    found = []
+    if not root.is_dir():
+        return found
+    for folder in sorted(p for p in root.iterdir() if p.is_dir()):
+        theirs = group_seeds(folder.name)
+        if theirs is not None and theirs != list(seeds) and mine & set(theirs) and \
+                any(p.name.startswith("ckpt-") or p.name == DIVERGED_MARKER
+                    for p in folder.iterdir()):
+            found.append((folder, theirs))
+    flat = _flat_owner(root)
+    if _flat_files(root) and (flat is None or (flat != list(seeds) and mine & set(flat))):
+        found.append((root, flat))  # flat is None: unreadable, so it may be ours
+    return found
+
+
+def _flat_files(root: Path):
+    return [p for p in root.iterdir() if p.is_file()
+            and (re.match(r"^\.?ckpt-\d{12}\.", p.name) or p.name == DIVERGED_MARKER)] \
+        if root.is_dir() else []
+
+
+def _flat_owner(root: Path):
+    """The seeds of the checkpoint lying directly in DIR/checkpoint/ (the older layout)."""
+    files = _flat_files(root)
+    records = sorted(p for p in files if NAME.match(p.name)) or \
+        [p for p in files if p.name == DIVERGED_MARKER]
+    try:
+        return json.loads(records[-1].read_text()).get("config", {}).get("seeds")
+    except (IndexError, OSError, ValueError, AttributeError):
+        return None  # nothing there, or unreadable: leave it for a person to look at
+
+
+def adopt_flat_checkpoint(out, folder, seeds):
+    """Move a checkpoint of the older flat layout (files directly in DIR/checkpoint/) into this
+    group's folder when it was written for these seeds; one of other seeds stays where it is
+    for its own process. Returns True when files were moved."""
+    flat = Path(out) / "checkpoint"
+    if _flat_owner(flat) != list(seeds):
+        return False
+    files = _flat_files(flat)
+    Path(folder).mkdir(parents=True, exist_ok=True)
+    for path in files:
+        path.rename(Path(folder) / path.name)
+    return True
+
+
 class CheckpointStore:
-    """DIR/checkpoint/: ckpt-{step:012d}.pt (torch.save of the payload) and its commit record
-    ckpt-{step:012d}.json (step, bytes, sha256, config). The .pt is written to a temporary name,
+    """DIR/checkpoint/seed{S}/ (group_folder): ckpt-{step:012d}.pt (torch.save of the payload)
+    and its commit record ckpt-{step:012d}.json (step, bytes, sha256, config). The .pt is written to a temporary name,
     fsynced and renamed; the .json is written (atomically) only after it, and older pairs are
     deleted only after that: a kill at any moment leaves the previous complete pair."""
 
@@ -497,6 +563,8 @@ class CheckpointStore:
                 path.unlink(missing_ok=True)
         try:
             self.folder.rmdir()
+            if self.folder.parent.name == "checkpoint":  # the group folders' parent, once empty
+                self.folder.parent.rmdir()
         except OSError:
             pass
 

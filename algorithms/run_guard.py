@@ -1,9 +1,11 @@
 """What protects a run folder before a training process writes into it (docs/checkpoint.md,
 "Protection"):
 
-- RunLock: one writer per folder, an exclusive flock on DIR/.lock held for the life of the
-  process. The kernel drops it when the process dies, SIGKILL included, so no stale lock is
-  ever left; a second process is refused at once, naming the holder's PID.
+- RunLock: one writer per seed, an exclusive flock on DIR/.seed{S}.lock for each seed the
+  process trains, held for the life of the process; processes training other seeds into the
+  same DIR (the workflow's seeds_per_job = 1) run side by side. The kernel drops it when the
+  process dies, SIGKILL included, so no stale lock is ever left; a second process for the same
+  seed is refused at once, naming the holder's PID.
 - finished_state: what DIR already holds for the seeds asked for. A finished run of the same
   configuration makes the command a no-op; a finished run of another configuration (or
   algorithm) is refused unless --fresh.
@@ -17,6 +19,10 @@ from pathlib import Path
 LOCK_NAME = ".lock"
 
 
+def seed_lock_name(seed) -> str:
+    return f".seed{seed}.lock"
+
+
 class RunFolderBusy(RuntimeError):
     """Another process holds the folder's lock; the message is one line."""
 
@@ -26,10 +32,10 @@ class FinishedRunConflict(RuntimeError):
 
 
 class RunLock:
-    """An exclusive, non-blocking flock on DIR/.lock with the holder's PID written in it."""
+    """An exclusive, non-blocking flock on DIR/NAME with the holder's PID written in it."""
 
-    def __init__(self, folder):
-        self.path = Path(folder) / LOCK_NAME
+    def __init__(self, folder, name=LOCK_NAME):
+        self.path = Path(folder) / name
         self.fd = None
 
     def acquire(self):

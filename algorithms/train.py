@@ -13,6 +13,7 @@ next step boundary (then exits 143 / 130) into DIR/checkpoint/; rerunning the sa
 resumes from it, bit-identically on CPU. A NaN or inf in a loss stops the run as "diverged"
 (exit 3). See docs/checkpoint.md for what is saved, the guarantees and the exit codes.
 """
+import contextlib
 import ctypes
 import errno
 import random
@@ -35,7 +36,7 @@ from algorithms.io import git_commit
 from algorithms.outputs import DiagnosticsMeter, SeedOutput, write_value_profile
 from algorithms.progress import Progress
 from algorithms.replay import ReplayBuffer
-from algorithms.run_guard import RunLock, finished_state
+from algorithms.run_guard import RunLock, finished_state, seed_lock_name
 
 PACKAGES = ("torch", "numpy", "gymnasium", "mujoco", "box2d", "pybullet", "pybullet_envs_gymnasium",
             "dm_control")
@@ -226,7 +227,7 @@ def train(algo, task, seeds, hp, out, device="auto", threads=1, progress=True, *
           fresh=False, restart_if_unusable=False, handle_signals=True, callback=None):
     """Train len(seeds) members of `algo` on `task`; returns the seed folders written.
 
-    resume: continue from out/checkpoint when one is there; an unusable one (corrupt, truncated,
+    resume: continue from out/checkpoint/seed{S} (ckpt.group_folder) when one is there; an unusable one (corrupt, truncated,
     written by another configuration) raises CheckpointError, or, with restart_if_unusable, is
     discarded with a warning and the run starts over. fresh: discard any checkpoint (and a
     divergence marker) first. handle_signals: SIGTERM / SIGINT checkpoint and raise
@@ -243,7 +244,9 @@ def train(algo, task, seeds, hp, out, device="auto", threads=1, progress=True, *
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise NotADirectoryError(errno.ENOTDIR, "--out is a file, not a folder", str(out))
-    with RunLock(out):  # the first write into out: one process per folder from here on
+    with contextlib.ExitStack() as locks:  # the first write into out: one process per seed
+        for s in seeds:                      # from here on; other seeds may train beside it
+            locks.enter_context(RunLock(out, seed_lock_name(s)))
         if not fresh:
             state, finished = finished_state(out, seeds, lambda record: config_difference(
                 seed_config(record), run_config(algo, task, [record.get("seed")], hp)))
@@ -268,10 +271,21 @@ def seed_config(record: dict) -> dict:
 
 def _train_locked(algo, task, seeds, hp, out, device, progress, resume, fresh,
                   restart_if_unusable, handle_signals, callback):
-    store = CheckpointStore(out / "checkpoint")
+    store = CheckpointStore(ckpt.group_folder(out, seeds))
+    if ckpt.adopt_flat_checkpoint(out, store.folder, seeds):
+        sys.stderr.write(f"moved the checkpoint of seeds {seeds} into {store.folder} "
+                         f"(one folder per seed group now)\n")
     config = run_config(algo, task, seeds, hp)
+    others = ckpt.checkpoints_of_other_groups(out, seeds)
     if fresh:
-        store.remove()
+        for folder in [store.folder] + [folder for folder, _ in others]:
+            CheckpointStore(folder).remove()
+    elif resume and others:
+        folder, theirs = others[0]
+        raise CheckpointError(
+            f"{folder} holds a checkpoint of seed(s) {theirs if theirs else '(unreadable)'}, "
+            f"which this process (seeds {seeds}) would train again; rerun with those seeds to "
+            f"resume it{ckpt.FRESH_HINT}")
     meta = payload = discarded = None
     if resume:
         try:

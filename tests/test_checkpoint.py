@@ -41,10 +41,9 @@ def rows_of(path, drop=("wall_s",)):
 
 
 def ckpt_steps(out):
-    folder = Path(out) / "checkpoint"
-    if not folder.is_dir():
-        return []
-    return sorted(int(m.group(1)) for p in folder.iterdir() if (m := ckpt.NAME.match(p.name)))
+    """The checkpoint steps under out/checkpoint/ (every seed group's folder)."""
+    return sorted(int(m.group(1)) for p in Path(out).glob("checkpoint/*/*")
+                  if (m := ckpt.NAME.match(p.name)))
 
 
 def interrupt_at(step_to_stop, sig=signal.SIGTERM):
@@ -120,7 +119,7 @@ def test_killed_and_resumed_processes_write_the_uninterrupted_csvs(tmp_path, alg
     assert record["status"] == "finished" and len(record["resumes"]) >= 1
     assert all(r["exact"] and not r["episode_restarted"] for r in record["resumes"])
     assert record["checkpoint"]["last_bytes"] > 0
-    assert not (out / "checkpoint").exists()  # removed after the finished run
+    assert not (out / "checkpoint").exists()  # removed (with its group folder) after the finished run
 
 
 # ---- in-process interruptions --------------------------------------------------------------------
@@ -173,7 +172,7 @@ def test_rows_written_after_the_checkpoint_are_dropped_on_resume(tmp_path):
     out = tmp_path / "run"
     with pytest.raises(TrainingInterrupted):  # the signal's checkpoint at 600 ...
         train("td3", "ToyEnv", [0], hp, out, progress=False, callback=interrupt_at(600))
-    store = ckpt.CheckpointStore(out / "checkpoint")
+    store = ckpt.CheckpointStore(ckpt.group_folder(out, [0]))
     # ... is replaced by the older one at 400, as if the kill had come before the 600 one
     rows_at_600 = rows_of(out / "seed0" / "eval.csv")
     assert [int(r["step"]) for r in rows_at_600] == [0, 200, 400, 600]
@@ -182,7 +181,7 @@ def test_rows_written_after_the_checkpoint_are_dropped_on_resume(tmp_path):
         train("td3", "ToyEnv", [0], hp, ref, progress=False, callback=interrupt_at(400))
     for p in store.folder.iterdir():
         p.unlink()
-    for p in (ref / "checkpoint").iterdir():
+    for p in ckpt.group_folder(ref, [0]).iterdir():
         (store.folder / p.name).write_bytes(p.read_bytes())
     train("td3", "ToyEnv", [0], hp, out, progress=False)
     steps = [int(r["step"]) for r in rows_of(out / "seed0" / "eval.csv")]
@@ -202,7 +201,7 @@ def interrupted_run(out, algo="td3", stop=300, **overrides):
     hp = toy_hp(algo, steps=400, **overrides)
     with pytest.raises(TrainingInterrupted):
         train(algo, "ToyEnv", [0], hp, out, progress=False, callback=interrupt_at(stop))
-    return hp, out / "checkpoint" / f"ckpt-{stop:012d}.pt"
+    return hp, ckpt.group_folder(out, [0]) / f"ckpt-{stop:012d}.pt"
 
 
 @pytest.mark.parametrize("damage, word", [("flip", "corrupt"), ("truncate", "truncated"),
@@ -253,7 +252,8 @@ def test_another_configuration_is_refused_in_one_line(tmp_path):
     hp, _ = interrupted_run(tmp_path)
     with pytest.raises(CheckpointError, match="hyperparameter 'tau' is 0.005 there, 0.01 now"):
         train("td3", "ToyEnv", [0], {**hp, "tau": 0.01}, tmp_path, progress=False)
-    with pytest.raises(CheckpointError, match="seeds is"):
+    with pytest.raises(CheckpointError, match=r"checkpoint of seed\(s\) \[0\], which this "
+                                              r"process \(seeds \[0, 1\]\) would train again"):
         train("td3", "ToyEnv", [0, 1], hp, tmp_path, progress=False)
     # operational settings may change: checkpoint_every
     train("td3", "ToyEnv", [0], {**hp, "checkpoint_every": 0}, tmp_path, progress=False)
@@ -276,7 +276,7 @@ def test_a_kill_while_writing_a_checkpoint_leaves_the_previous_one(tmp_path, mon
         train("td3", "ToyEnv", [0], hp, tmp_path, progress=False)
     monkeypatch.setattr(ckpt, "file_digest", original)
     assert ckpt_steps(tmp_path) == [100]
-    assert sorted(p.name for p in (tmp_path / "checkpoint").iterdir()) == \
+    assert sorted(p.name for p in ckpt.group_folder(tmp_path, [0]).iterdir()) == \
         ["ckpt-000000000100.json", "ckpt-000000000100.pt"]  # no temporary left
     ref = tmp_path / "ref"
     train("td3", "ToyEnv", [0], hp, ref, progress=False)

@@ -77,7 +77,7 @@ def test_a_sigkilled_run_resumes_to_the_same_csvs(tmp_path):
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.time() + 240
     while time.time() < deadline:  # wait for a checkpoint past the first one, then SIGKILL
-        if list((out / "checkpoint").glob("ckpt-00000000030*.json")) or proc.poll() is not None:
+        if list((out / "checkpoint").glob("*/ckpt-00000000030*.json")) or proc.poll() is not None:
             break
         time.sleep(0.05)
     proc.send_signal(signal.SIGKILL)

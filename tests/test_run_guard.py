@@ -13,9 +13,10 @@ from pathlib import Path
 
 import pytest
 
+from algorithms import checkpoint as ckpt
 from algorithms import cli, registry
 from algorithms import train as train_module
-from algorithms.run_guard import RunFolderBusy, RunLock
+from algorithms.run_guard import RunFolderBusy, RunLock, seed_lock_name
 from algorithms.train import train
 
 REPO = Path(__file__).resolve().parents[1]
@@ -32,7 +33,7 @@ def args(out, algo="td3", steps=200, seeds=("0",), **extra):
 def snapshot(folder):
     """{relative path: bytes} of every file under folder (the lock file aside)."""
     return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(Path(folder).rglob("*"))
-            if p.is_file() and p.name != ".lock"}
+            if p.is_file() and not p.name.endswith(".lock")}
 
 
 def run_cli(argv, capsys):
@@ -108,19 +109,19 @@ def test_a_partial_checkpoint_is_refused(tmp_path, capsys):
         hp = registry.resolve("td3", {**SETS, "steps": 400})
         train("td3", "ToyEnv", [0], hp, tmp_path, progress=False,
               callback=lambda step: step == 150 and os.kill(os.getpid(), signal.SIGTERM))
-    (tmp_path / "checkpoint" / "ckpt-000000000150.json").unlink()  # the record is lost
+    (ckpt.group_folder(tmp_path, [0]) / "ckpt-000000000150.json").unlink()  # the record is lost
     code, err = run_cli(args(tmp_path, steps=400), capsys)
     assert code == train_module.EXIT_CHECKPOINT and len(err) == 1
     assert "partial checkpoint" in err[0] and "ckpt-000000000150.pt" in err[0]
-    assert (tmp_path / "checkpoint" / "ckpt-000000000150.pt").is_file()  # not discarded
+    assert (ckpt.group_folder(tmp_path, [0]) / "ckpt-000000000150.pt").is_file()  # not discarded
 
 
 # ---- 2. one writer per folder ------------------------------------------------------------------
 HOLD = textwrap.dedent("""
     import sys, time
     sys.path.insert(0, {repo!r})
-    from algorithms.run_guard import RunLock
-    lock = RunLock({folder!r}).acquire()
+    from algorithms.run_guard import RunLock, seed_lock_name
+    lock = RunLock({folder!r}, seed_lock_name(0)).acquire()
     print("held", flush=True)
     time.sleep(120)
 """)
@@ -133,16 +134,73 @@ def test_a_second_writer_is_refused_and_sigkill_leaves_no_stale_lock(tmp_path, c
     try:
         assert holder.stdout.readline().strip() == "held"
         with pytest.raises(RunFolderBusy, match=f"process {holder.pid}"):
-            RunLock(tmp_path).acquire()
+            RunLock(tmp_path, seed_lock_name(0)).acquire()
         code, err = run_cli(args(tmp_path), capsys)
         assert code == cli.EXIT_REFUSED and len(err) == 1 and str(holder.pid) in err[0]
         assert not (tmp_path / "seed0").exists()   # nothing was written
     finally:
         holder.send_signal(signal.SIGKILL)
         holder.wait()
-    RunLock(tmp_path).acquire().release()           # the kernel dropped the dead holder's lock
+    RunLock(tmp_path, seed_lock_name(0)).acquire().release()  # the kernel dropped the dead lock
     cli.main(args(tmp_path))
 
+
+
+def test_other_seeds_train_into_the_same_folder_while_one_is_held(tmp_path, capsys):
+    """The workflow's seeds_per_job = 1 runs every seed of a run as its own process with the
+    same --out: a process holding seed 0 must not refuse seed 1 (it did, exit 5, when the lock
+    was one per folder)."""
+    holder = subprocess.Popen([sys.executable, "-c", HOLD.format(repo=str(REPO),
+                                                                 folder=str(tmp_path))],
+                              stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        cli.main(args(tmp_path, seeds=("1",)))
+        assert json.loads((tmp_path / "seed1" / "run.json").read_text())["status"] == "finished"
+        code, err = run_cli(args(tmp_path, seeds=("0", "1")), capsys)  # seed 0 is still held
+        assert code == cli.EXIT_REFUSED and str(holder.pid) in err[-1]
+    finally:
+        holder.send_signal(signal.SIGKILL)
+        holder.wait()
+
+
+def test_each_seed_group_keeps_its_own_checkpoint(tmp_path):
+    """Seed 0 stopped at 150, seed 1 trained to the end in the same folder meanwhile: seed 0
+    resumes from its own checkpoint at 150 (one shared checkpoint/ was seed 1's to refuse or
+    delete)."""
+    hp = registry.resolve("td3", {**SETS, "steps": 400})
+    with pytest.raises(train_module.TrainingInterrupted):
+        train("td3", "ToyEnv", [0], hp, tmp_path, progress=False,
+              callback=lambda step: step == 150 and os.kill(os.getpid(), signal.SIGTERM))
+    train("td3", "ToyEnv", [1], hp, tmp_path, progress=False)
+    assert not ckpt.group_folder(tmp_path, [1]).exists()          # removed when it finished
+    assert (ckpt.group_folder(tmp_path, [0]) / "ckpt-000000000150.pt").is_file()
+    train("td3", "ToyEnv", [0], hp, tmp_path, progress=False)
+    record = json.loads((tmp_path / "seed0" / "run.json").read_text())
+    assert record["status"] == "finished" and [r["step"] for r in record["resumes"]] == [150]
+    assert not (tmp_path / "checkpoint").exists()
+
+
+def test_a_checkpoint_of_the_flat_layout_is_adopted_by_its_own_seeds(tmp_path, capsys):
+    """Checkpoints written before the per-group folders lay directly in checkpoint/: the
+    process of the same seeds moves them into its folder and resumes; another seed leaves
+    them alone."""
+    hp = registry.resolve("td3", {**SETS, "steps": 400})
+    with pytest.raises(train_module.TrainingInterrupted):
+        train("td3", "ToyEnv", [0], hp, tmp_path, progress=False,
+              callback=lambda step: step == 150 and os.kill(os.getpid(), signal.SIGTERM))
+    group = ckpt.group_folder(tmp_path, [0])
+    for path in group.iterdir():
+        path.rename(tmp_path / "checkpoint" / path.name)
+    group.rmdir()
+    flat = sorted(p.name for p in (tmp_path / "checkpoint").iterdir())
+    assert not ckpt.adopt_flat_checkpoint(tmp_path, ckpt.group_folder(tmp_path, [1]), [1])
+    assert sorted(p.name for p in (tmp_path / "checkpoint").iterdir()) == flat
+    capsys.readouterr()
+    train("td3", "ToyEnv", [0], hp, tmp_path, progress=False)
+    assert "moved the checkpoint of seeds [0]" in capsys.readouterr().err
+    record = json.loads((tmp_path / "seed0" / "run.json").read_text())
+    assert record["status"] == "finished" and [r["step"] for r in record["resumes"]] == [150]
 
 # ---- 3. --set repeats --------------------------------------------------------------------------
 def test_repeated_set_merges_and_conflicts_are_errors(tmp_path, capsys):
@@ -240,7 +298,7 @@ def test_a_full_disk_is_named_and_the_run_resumes_once_space_is_freed(tmp_path, 
         assert "ENOSPC" in cli.os_error_line(info.value) and str(disk) in str(info.value.filename)
         record = json.loads((out / "seed0" / "run.json").read_text())
         assert record["status"] == "failed" and "No space left" in record["error"]
-        assert sorted(p.name for p in (out / "checkpoint").iterdir()) == \
+        assert sorted(p.name for p in ckpt.group_folder(out, [0]).iterdir()) == \
             ["ckpt-000000000100.json", "ckpt-000000000100.pt"]   # the previous one, intact
         filler.unlink()
         cli.main(args(out, steps=300))                             # resumes from step 100
@@ -274,7 +332,7 @@ def test_output_files_respect_the_umask(tmp_path, mask, mode):
               tmp_path, progress=False)
     finally:
         os.umask(old)
-    files = [p for p in tmp_path.rglob("*") if p.is_file() and p.name != ".lock"]
+    files = [p for p in tmp_path.rglob("*") if p.is_file() and not p.name.endswith(".lock")]
     assert len(files) >= 5
     for path in files:
         assert path.stat().st_mode & 0o777 == mode, path

@@ -377,7 +377,7 @@ def test_a_run_stopped_behind_snakemakes_back_is_named_and_resumes_once_its_run_
          "--set", *[f"{k}={v}" for k, v in {**sets, "eval_every": 1000, "start_steps": 50}.items()]],
         cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.time() + 120
-    while not list((group / "checkpoint").glob("ckpt-*.pt")) and proc.poll() is None:
+    while not list((group / "checkpoint").glob("*/ckpt-*.pt")) and proc.poll() is None:
         assert time.time() < deadline, "no checkpoint within 120 s"
         time.sleep(0.02)
     proc.send_signal(signal.SIGTERM)
@@ -402,3 +402,33 @@ def test_a_run_stopped_behind_snakemakes_back_is_named_and_resumes_once_its_run_
     finished = json.loads((group / "seed0" / "run.json").read_text())
     assert finished["status"] == "finished" and len(finished["resumes"]) == 1
     assert finished["resumes"][0]["step"] == record["interrupted"]["step"]
+
+
+def test_one_seed_per_job_trains_the_seeds_of_a_run_side_by_side(tmp_path):
+    """train.seeds_per_job = 1 (the paper, mechanism and readings configs) gives every seed of
+    a run its own job with the same --out: with 2 cores both train at once, each with its own
+    lock and checkpoint folder (one lock per folder refused the second job, exit 5)."""
+    import json
+
+    steps = 1500
+    cfg = {"variants": {"td3": {"algo": "td3"}},
+           "train": {"seeds_per_job": 1, "set": {"hidden": 16, "batch_size": 8,
+                                                 "eval_episodes": 1, "checkpoint_every": 300}},
+           "experiments": {"e": {"variants": ["td3"], "tasks": ["ToyEnv"], "seeds": [0, 1],
+                                 "budget": {"steps": steps, "eval_every": 500,
+                                            "start_steps": 50}}}}
+    config = tmp_path / "config.yaml"
+    config.write_text(yaml.safe_dump(cfg))
+    workdir = tmp_path / "wd"
+    run = workdir / "results" / "runs" / "ToyEnv" / "td3" / f"steps{steps}-eval500-start50"
+    targets = [str((run / f"seed{s}" / "run.json").relative_to(workdir)) for s in (0, 1)]
+    done = snakemake(*targets, "--cores", "2", f"--configfile={config}", workdir=workdir)
+    assert done.returncode == 0, (done.stdout + done.stderr)[-3000:]
+    spans = []
+    for seed in (0, 1):
+        path = run / f"seed{seed}" / "run.json"
+        record = json.loads(path.read_text())
+        assert record["status"] == "finished" and record["seeds_in_process"] == [seed]
+        spans.append((path.stat().st_mtime - record["wall_s"], path.stat().st_mtime))
+    assert max(s for s, _ in spans) < min(e for _, e in spans), "the two jobs did not overlap"
+    assert not (run / "checkpoint").exists()

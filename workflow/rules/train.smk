@@ -3,7 +3,7 @@
 # group (and value_profile.csv on ToyEnv, read by the tidy rule). With train.seeds_per_job = 1
 # a group is one seed. --diverged-ok: a diverged run keeps its files (status "diverged") and the
 # job succeeds, so the tables flag it. A killed job rerun with --rerun-incomplete resumes from
-# the group folder's checkpoint/ (docs/checkpoint.md). docs/workflow.md has every choice.
+# its checkpoint/seed{S}/ (docs/checkpoint.md). docs/workflow.md has every choice.
 
 
 rule train:
