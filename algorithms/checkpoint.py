@@ -432,14 +432,17 @@ def checkpoints_of_other_groups(out, seeds):
             found.append((folder, theirs))
     flat = _flat_owner(root)
     if _flat_files(root) and (flat is None or (flat != list(seeds) and mine & set(flat))):
-        found.append((root, flat))  # flat is None: unreadable, so it may be ours
+        found.append((root, flat))  # None: no readable record (a partial or unreadable one)
     return found
 
 
 def _flat_files(root: Path):
-    return [p for p in root.iterdir() if p.is_file()
-            and (re.match(r"^\.?ckpt-\d{12}\.", p.name) or p.name == DIVERGED_MARKER)] \
+    """Checkpoint files (pairs, orphan .pt, DIVERGED.json) directly in root, records last; a
+    temporary file of an interrupted save (.ckpt-*) is nobody's checkpoint and is skipped."""
+    files = [p for p in root.iterdir() if p.is_file()
+             and (re.match(r"^ckpt-\d{12}\.", p.name) or p.name == DIVERGED_MARKER)] \
         if root.is_dir() else []
+    return sorted(files, key=lambda p: (p.suffix != DATA_SUFFIX, p.name))
 
 
 def _flat_owner(root: Path):
@@ -460,9 +463,8 @@ def adopt_flat_checkpoint(out, folder, seeds):
     flat = Path(out) / "checkpoint"
     if _flat_owner(flat) != list(seeds):
         return False
-    files = _flat_files(flat)
     Path(folder).mkdir(parents=True, exist_ok=True)
-    for path in files:
+    for path in _flat_files(flat):  # the .pt files first: a record never points at nothing
         path.rename(Path(folder) / path.name)
     return True
 
@@ -561,10 +563,8 @@ class CheckpointStore:
         for path in self.folder.iterdir():
             if re.match(r"^\.?ckpt-\d{12}\.", path.name) or path.name == DIVERGED_MARKER:
                 path.unlink(missing_ok=True)
-        try:
+        try:  # DIR/checkpoint/ itself stays: another seed's process may be creating its folder
             self.folder.rmdir()
-            if self.folder.parent.name == "checkpoint":  # the group folders' parent, once empty
-                self.folder.parent.rmdir()
         except OSError:
             pass
 

@@ -61,7 +61,8 @@ def main(argv=None):
     parser.add_argument("--device", default="auto", help="auto (CUDA when present), cpu, cuda")
     parser.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
     parser.add_argument("--fresh", action="store_true",
-                        help="discard OUT/checkpoint (and a divergence marker) and start over")
+                        help="discard the checkpoint (and divergence marker) of these seeds, also one "
+                             "another seed group left, and start over")
     parser.add_argument("--restart-if-unusable", action="store_true",
                         help="discard an unusable checkpoint (corrupt, truncated, another "
                              "configuration) with a warning and start over, instead of refusing")

@@ -32,17 +32,20 @@ class FinishedRunConflict(RuntimeError):
 
 
 class RunLock:
-    """An exclusive, non-blocking flock on DIR/NAME with the holder's PID written in it."""
+    """A non-blocking flock on DIR/NAME: exclusive, with the holder's PID written in it, or
+    shared (every process of the folder holds DIR/.lock shared, which keeps out a process of
+    the code before 2026-12-18: it took DIR/.lock exclusively, one writer per folder)."""
 
-    def __init__(self, folder, name=LOCK_NAME):
+    def __init__(self, folder, name=LOCK_NAME, shared=False):
         self.path = Path(folder) / name
+        self.shared = shared
         self.fd = None
 
     def acquire(self):
         self.path.parent.mkdir(parents=True, exist_ok=True)
         fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o666)
         try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            fcntl.flock(fd, (fcntl.LOCK_SH if self.shared else fcntl.LOCK_EX) | fcntl.LOCK_NB)
         except OSError as error:
             os.close(fd)
             if error.errno not in (errno.EAGAIN, errno.EACCES):
@@ -50,8 +53,9 @@ class RunLock:
             raise RunFolderBusy(f"{self.path.parent} is being written by process "
                                 f"{self.holder() or '?'} (lock {self.path}); wait for it or "
                                 f"stop it") from None
-        os.ftruncate(fd, 0)
-        os.write(fd, f"{os.getpid()}\n".encode())
+        if not self.shared:  # shared holders leave an exclusive holder's PID for the message
+            os.ftruncate(fd, 0)
+            os.write(fd, f"{os.getpid()}\n".encode())
         self.fd = fd
         return self
 

@@ -9,7 +9,8 @@ steps on a separate env seeded seed + 100. Several seeds train together as the m
 agent (docs/design.md); each seed gets its own folder DIR/seed{S}/.
 
 Preemption: the loop checkpoints every checkpoint_every steps and, on SIGTERM / SIGINT, at the
-next step boundary (then exits 143 / 130) into DIR/checkpoint/; rerunning the same command
+next step boundary (then exits 143 / 130) into DIR/checkpoint/seed{S}/ (one folder per seed
+group); rerunning the same command
 resumes from it, bit-identically on CPU. A NaN or inf in a loss stops the run as "diverged"
 (exit 3). See docs/checkpoint.md for what is saved, the guarantees and the exit codes.
 """
@@ -245,8 +246,9 @@ def train(algo, task, seeds, hp, out, device="auto", threads=1, progress=True, *
     if out.exists() and not out.is_dir():
         raise NotADirectoryError(errno.ENOTDIR, "--out is a file, not a folder", str(out))
     with contextlib.ExitStack() as locks:  # the first write into out: one process per seed
-        for s in seeds:                      # from here on; other seeds may train beside it
-            locks.enter_context(RunLock(out, seed_lock_name(s)))
+        locks.enter_context(RunLock(out, shared=True))  # excludes a pre-2026-12-18 process
+        for s in seeds:                                # (its exclusive DIR/.lock); other seeds
+            locks.enter_context(RunLock(out, seed_lock_name(s)))  # may train beside this one
         if not fresh:
             state, finished = finished_state(out, seeds, lambda record: config_difference(
                 seed_config(record), run_config(algo, task, [record.get("seed")], hp)))
@@ -282,10 +284,14 @@ def _train_locked(algo, task, seeds, hp, out, device, progress, resume, fresh,
             CheckpointStore(folder).remove()
     elif resume and others:
         folder, theirs = others[0]
+        if theirs is None:
+            raise CheckpointError(f"{folder} holds a checkpoint without a readable record (partial "
+                                  f"or unreadable, of unknown seeds), which this process (seeds "
+                                  f"{seeds}) may train again{ckpt.FRESH_HINT}")
         raise CheckpointError(
-            f"{folder} holds a checkpoint of seed(s) {theirs if theirs else '(unreadable)'}, "
-            f"which this process (seeds {seeds}) would train again; rerun with those seeds to "
-            f"resume it{ckpt.FRESH_HINT}")
+            f"{folder} holds a checkpoint or divergence record of seed(s) {theirs}, which this "
+            f"process (seeds {seeds}) would train again; rerun with those seeds to resume (or "
+            f"see) it{ckpt.FRESH_HINT}")
     meta = payload = discarded = None
     if resume:
         try:

@@ -60,8 +60,8 @@ def rewrite(src: Path, dst: Path, edit):
 
 # ----------------------------------------------------------------------------------- export
 def test_export_holds_the_run_files_and_a_checked_manifest(results, tmp_path):
-    (results / "runs" / "ToyEnv" / "td3" / TAG / "checkpoint").mkdir(exist_ok=True)
-    (results / "runs" / "ToyEnv" / "td3" / TAG / "checkpoint" / "x.pt").write_bytes(b"ckpt")
+    (results / "runs" / "ToyEnv" / "td3" / TAG / "checkpoint" / "seed0").mkdir(parents=True)
+    (results / "runs" / "ToyEnv" / "td3" / TAG / "checkpoint" / "seed0" / "x.pt").write_bytes(b"ckpt")
     out = tmp_path / "b.zip"
     m = B.export_bundle(results, out, configs=[ROOT / "config" / "smoke.yaml"], tasks=["ToyEnv"])
     names = set(zipfile.ZipFile(out).namelist())

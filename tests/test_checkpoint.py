@@ -119,7 +119,7 @@ def test_killed_and_resumed_processes_write_the_uninterrupted_csvs(tmp_path, alg
     assert record["status"] == "finished" and len(record["resumes"]) >= 1
     assert all(r["exact"] and not r["episode_restarted"] for r in record["resumes"])
     assert record["checkpoint"]["last_bytes"] > 0
-    assert not (out / "checkpoint").exists()  # removed (with its group folder) after the finished run
+    assert not list((out / "checkpoint").iterdir())  # its group folder removed when it finished
 
 
 # ---- in-process interruptions --------------------------------------------------------------------
@@ -252,8 +252,8 @@ def test_another_configuration_is_refused_in_one_line(tmp_path):
     hp, _ = interrupted_run(tmp_path)
     with pytest.raises(CheckpointError, match="hyperparameter 'tau' is 0.005 there, 0.01 now"):
         train("td3", "ToyEnv", [0], {**hp, "tau": 0.01}, tmp_path, progress=False)
-    with pytest.raises(CheckpointError, match=r"checkpoint of seed\(s\) \[0\], which this "
-                                              r"process \(seeds \[0, 1\]\) would train again"):
+    with pytest.raises(CheckpointError, match=r"divergence record of seed\(s\) \[0\], which "
+                                              r"this process \(seeds \[0, 1\]\) would train"):
         train("td3", "ToyEnv", [0, 1], hp, tmp_path, progress=False)
     # operational settings may change: checkpoint_every
     train("td3", "ToyEnv", [0], {**hp, "checkpoint_every": 0}, tmp_path, progress=False)

@@ -178,7 +178,7 @@ def test_each_seed_group_keeps_its_own_checkpoint(tmp_path):
     train("td3", "ToyEnv", [0], hp, tmp_path, progress=False)
     record = json.loads((tmp_path / "seed0" / "run.json").read_text())
     assert record["status"] == "finished" and [r["step"] for r in record["resumes"]] == [150]
-    assert not (tmp_path / "checkpoint").exists()
+    assert not list((tmp_path / "checkpoint").iterdir())
 
 
 def test_a_checkpoint_of_the_flat_layout_is_adopted_by_its_own_seeds(tmp_path, capsys):
@@ -201,6 +201,40 @@ def test_a_checkpoint_of_the_flat_layout_is_adopted_by_its_own_seeds(tmp_path, c
     assert "moved the checkpoint of seeds [0]" in capsys.readouterr().err
     record = json.loads((tmp_path / "seed0" / "run.json").read_text())
     assert record["status"] == "finished" and [r["step"] for r in record["resumes"]] == [150]
+
+
+def test_flat_leftovers_fresh_and_an_old_code_lock(tmp_path, capsys):
+    """A temporary file of an interrupted save in the flat checkpoint/ is nobody's checkpoint;
+    a flat DIVERGED.json goes with its seeds; --fresh of overlapping seeds discards another
+    group's checkpoint; a process of the old code (DIR/.lock exclusive) keeps new ones out."""
+    hp = registry.resolve("td3", {**SETS, "steps": 200})
+    flat = tmp_path / "checkpoint"
+    flat.mkdir()
+    (flat / ".ckpt-000000000100.pt.tmp").write_bytes(b"half a save")
+    train("td3", "ToyEnv", [0], hp, tmp_path, progress=False)       # not refused
+    (flat / ckpt.DIVERGED_MARKER).write_text(json.dumps(
+        {"message": "diverged at step 100", "config": train_module.run_config(
+            "td3", "ToyEnv", [1], hp)}))
+    with pytest.raises(train_module.TrainingDiverged):                  # adopted, reported again
+        train("td3", "ToyEnv", [1], hp, tmp_path, progress=False)
+    assert (ckpt.group_folder(tmp_path, [1]) / ckpt.DIVERGED_MARKER).is_file()
+    with pytest.raises(train_module.CheckpointError, match=r"seed\(s\) \[1\]"):
+        train("td3", "ToyEnv", [1, 2], hp, tmp_path, progress=False)
+    train("td3", "ToyEnv", [1, 2], hp, tmp_path, progress=False, fresh=True)
+    assert not ckpt.group_folder(tmp_path, [1]).exists()
+    assert json.loads((tmp_path / "seed2" / "run.json").read_text())["status"] == "finished"
+
+    holder = subprocess.Popen([sys.executable, "-c", HOLD.replace(
+        ", seed_lock_name(0)", "").format(repo=str(REPO), folder=str(tmp_path))],
+        stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        code, err = run_cli(args(tmp_path, seeds=("3",)), capsys)
+        assert code == cli.EXIT_REFUSED and str(holder.pid) in err[-1]
+        assert not (tmp_path / "seed3").exists()
+    finally:
+        holder.send_signal(signal.SIGKILL)
+        holder.wait()
 
 # ---- 3. --set repeats --------------------------------------------------------------------------
 def test_repeated_set_merges_and_conflicts_are_errors(tmp_path, capsys):

@@ -431,4 +431,4 @@ def test_one_seed_per_job_trains_the_seeds_of_a_run_side_by_side(tmp_path):
         assert record["status"] == "finished" and record["seeds_in_process"] == [seed]
         spans.append((path.stat().st_mtime - record["wall_s"], path.stat().st_mtime))
     assert max(s for s, _ in spans) < min(e for _, e in spans), "the two jobs did not overlap"
-    assert not (run / "checkpoint").exists()
+    assert not list((run / "checkpoint").iterdir())  # both group folders removed
