@@ -47,10 +47,11 @@ def collect(results, out=None, experiment_of=lambda budget: budget) -> list[dict
 
 
 def snapshot(results, out) -> list[dict]:
-    """Per budget folder: OUT/<budget>_results.{md,tex,csv} at the budget's last step, and
+    """Per budget folder: OUT/<budget>_results.{md,tex,csv} at the budget's last step,
+    OUT/<budget>_per_seed.{md,csv} (every run's last and best return) and
     OUT/<budget>_learning_curves.{pdf,png,csv}."""
     from . import figures
-    from .tables import results_table
+    from .tables import per_seed_table, results_table
     from .tidy import load_runs
 
     records = collect(results, out)
@@ -61,6 +62,7 @@ def snapshot(results, out) -> list[dict]:
         variants, tasks = list(dict.fromkeys(t["variant"])), list(dict.fromkeys(t["task"]))
         results_table(t, steps=[steps], variants=variants, tasks=tasks,
                       out_prefix=Path(out) / f"{budget}_results")
+        per_seed_table(t, Path(out) / f"{budget}_per_seed")
         figures.learning_curve_grid(t, Path(out) / f"{budget}_learning_curves", tasks=tasks,
                                     variants=variants)
     return records

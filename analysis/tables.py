@@ -272,6 +272,42 @@ def results_table(tidy: pd.DataFrame, steps, variants, tasks, out_prefix, paper_
     return cells
 
 
+# ---------------------------------------------------------------------------- per-seed table
+NEAR_BEST = 0.99  # "first near its best": the first evaluation at >= 99 % of the run's best
+
+
+def per_seed_table(tidy: pd.DataFrame, out_prefix) -> pd.DataFrame:
+    """One row per run (task, variant, seed): status, last step and return, best return and its
+    step, and the first step at >= NEAR_BEST of the best (of the best's distance above the
+    run's first evaluation, so negative returns work too). Written as OUT_PREFIX.{csv,md}: the
+    per-seed numbers a results note quotes, computed rather than read off curves."""
+    rows = []
+    for (task, variant, seed), run in tidy.groupby(["task", "variant", "seed"], sort=True):
+        run = run.sort_values("step")
+        steps, returns = run["step"].to_numpy(), run["return"].to_numpy(dtype=float)
+        best = int(np.nanargmax(returns))
+        bar = returns[0] + NEAR_BEST * (returns[best] - returns[0])
+        first = int(steps[np.argmax(returns >= bar)])
+        rows.append({"task": task, "variant": variant, "seed": int(seed),
+                     "status": run["status"].iloc[-1], "last_step": int(steps[-1]),
+                     "last_return": returns[-1], "best_return": returns[best],
+                     "best_step": int(steps[best]), "first_near_best_step": first})
+    table = pd.DataFrame(rows, columns=["task", "variant", "seed", "status", "last_step",
+                                        "last_return", "best_return", "best_step",
+                                        "first_near_best_step"])
+    write_csv(f"{out_prefix}.csv", table)
+    header = ["Task", "Variant", "Seed", "Status", "Last step", "Last return", "Best return",
+              "Best at", f"First at >= {NEAR_BEST:.0%} of best"]
+    body = [[r.task, r.variant, str(r.seed), r.status, step_label(r.last_step),
+             f"{r.last_return:.0f}", f"{r.best_return:.0f}", step_label(r.best_step),
+             step_label(r.first_near_best_step)] for r in table.itertuples()]
+    note = (f"\nOne row per run. \"First at >= {NEAR_BEST:.0%} of best\": the first evaluation "
+            f"whose return is at least the first evaluation's plus {NEAR_BEST:.0%} of the way "
+            f"to the run's best.\n")
+    write_text(f"{out_prefix}.md", markdown_table(header, body) + note)
+    return table
+
+
 # ----------------------------------------------------------------------------- runtime table
 def read_benchmark_tsv(path) -> pd.DataFrame:
     """A snakemake benchmark file (tab-separated: s, h:m:s, max_rss [MiB], ...; 'NA' or '-'

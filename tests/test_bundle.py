@@ -316,6 +316,29 @@ def test_a_snapshot_copies_the_runs_and_tabulates_each_budget(results, tmp_path)
     table = pd.read_csv(tmp_path / "snap" / f"{TAG}_results.csv")
     assert table["n_seeds"].tolist() == [2] and table["step"].tolist() == [120]
     assert (tmp_path / "snap" / "steps240-eval60-start50_learning_curves.png").is_file()
+    per_seed = pd.read_csv(tmp_path / "snap" / f"{TAG}_per_seed.csv")
+    assert per_seed["seed"].tolist() == [0, 1] and set(per_seed["last_step"]) == {120}
+    for row in per_seed.itertuples():
+        curve = pd.read_csv(results / "runs" / "ToyEnv" / "td3" / TAG / f"seed{row.seed}" /
+                            "eval.csv")
+        assert row.last_return == pytest.approx(curve["return_mean"].iloc[-1])
+        assert row.best_return == pytest.approx(curve["return_mean"].max())
+
+
+def test_the_per_seed_table_by_hand(tmp_path):
+    from analysis.tables import per_seed_table
+
+    tidy = pd.DataFrame({"task": ["T"] * 8, "variant": ["a"] * 4 + ["b"] * 4,
+                         "seed": [0] * 8, "status": ["finished"] * 8,
+                         "step": [0, 10, 20, 30] * 2,
+                         "return": [-100, -50, -10, -12, 0, 990, 1000, 1000]})
+    table = per_seed_table(tidy, tmp_path / "t")
+    a, b = table.iloc[0], table.iloc[1]
+    # a: best -10 at 20; the bar is -100 + 0.99 * 90 = -10.9, first reached at 20; last -12
+    assert (a.best_return, a.best_step, a.first_near_best_step, a.last_return) == (-10, 20, 20, -12)
+    # b: best 1000 first at 20 (the earliest of the tie); the bar 990 is first reached at 10
+    assert (b.best_return, b.best_step, b.first_near_best_step) == (1000, 20, 10)
+    assert "| T | b | 0 | finished | 30 | 1000 | 1000 | 20 | 10 |" in (tmp_path / "t.md").read_text()
 
 
 @pytest.mark.parametrize("module", ["analysis.snapshot", "analysis.mechanism"])
