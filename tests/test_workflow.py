@@ -351,6 +351,19 @@ def test_a_plugin_from_outside_the_repository_runs_through_the_workflow(tmp_path
     assert "gym,ln,td3," in poi and "gym,td3,ln," in poi
 
 
+def toy_td3_study(tmp_path, steps, eval_every, seeds, train):
+    """A one-experiment config (TD3 on ToyEnv, start_steps 50) written to tmp_path: returns
+    (config path, workdir, the run's folder under workdir/results/runs)."""
+    cfg = {"variants": {"td3": {"algo": "td3"}}, "train": train,
+           "experiments": {"e": {"variants": ["td3"], "tasks": ["ToyEnv"], "seeds": seeds,
+                                 "budget": {"steps": steps, "eval_every": eval_every,
+                                            "start_steps": 50}}}}
+    config = tmp_path / "config.yaml"
+    config.write_text(yaml.safe_dump(cfg))
+    workdir = tmp_path / "wd"
+    run = workdir / "results" / "runs" / "ToyEnv" / "td3" / f"steps{steps}-eval{eval_every}-start50"
+    return config, workdir, run
+
 def test_a_run_stopped_behind_snakemakes_back_is_named_and_resumes_once_its_run_json_goes(tmp_path):
     """The state a signal to a job's shell and training process leaves (docs/checkpoint.md,
     "Stopping one job by hand"): run.json `running` with `interrupted`, a checkpoint, no
@@ -362,14 +375,7 @@ def test_a_run_stopped_behind_snakemakes_back_is_named_and_resumes_once_its_run_
 
     steps, sets = 2000, {"hidden": 16, "batch_size": 8, "eval_episodes": 1,
                          "checkpoint_every": 200}
-    cfg = {"variants": {"td3": {"algo": "td3"}}, "train": {"set": sets},
-           "experiments": {"e": {"variants": ["td3"], "tasks": ["ToyEnv"], "seeds": [0],
-                                 "budget": {"steps": steps, "eval_every": 1000,
-                                            "start_steps": 50}}}}
-    config = tmp_path / "config.yaml"
-    config.write_text(yaml.safe_dump(cfg))
-    workdir = tmp_path / "wd"
-    group = workdir / "results" / "runs" / "ToyEnv" / "td3" / f"steps{steps}-eval1000-start50"
+    config, workdir, group = toy_td3_study(tmp_path, steps, 1000, [0], {"set": sets})
     # the job's own command, run by hand and stopped by SIGTERM after its first checkpoint
     proc = subprocess.Popen(
         [sys.executable, "-m", "algorithms.train", "--algo", "td3", "--task", "ToyEnv", "--seed",
@@ -411,16 +417,9 @@ def test_one_seed_per_job_trains_the_seeds_of_a_run_side_by_side(tmp_path):
     import json
 
     steps = 1500
-    cfg = {"variants": {"td3": {"algo": "td3"}},
-           "train": {"seeds_per_job": 1, "set": {"hidden": 16, "batch_size": 8,
-                                                 "eval_episodes": 1, "checkpoint_every": 300}},
-           "experiments": {"e": {"variants": ["td3"], "tasks": ["ToyEnv"], "seeds": [0, 1],
-                                 "budget": {"steps": steps, "eval_every": 500,
-                                            "start_steps": 50}}}}
-    config = tmp_path / "config.yaml"
-    config.write_text(yaml.safe_dump(cfg))
-    workdir = tmp_path / "wd"
-    run = workdir / "results" / "runs" / "ToyEnv" / "td3" / f"steps{steps}-eval500-start50"
+    config, workdir, run = toy_td3_study(
+        tmp_path, steps, 500, [0, 1], {"seeds_per_job": 1, "set": {
+            "hidden": 16, "batch_size": 8, "eval_episodes": 1, "checkpoint_every": 300}})
     targets = [str((run / f"seed{s}" / "run.json").relative_to(workdir)) for s in (0, 1)]
     done = snakemake(*targets, "--cores", "2", f"--configfile={config}", workdir=workdir)
     assert done.returncode == 0, (done.stdout + done.stderr)[-3000:]
