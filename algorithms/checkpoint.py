@@ -471,9 +471,10 @@ def adopt_flat_checkpoint(out, folder, seeds):
 
 class CheckpointStore:
     """DIR/checkpoint/seed{S}/ (group_folder): ckpt-{step:012d}.pt (torch.save of the payload)
-    and its commit record ckpt-{step:012d}.json (step, bytes, sha256, config). The .pt is written to a temporary name,
-    fsynced and renamed; the .json is written (atomically) only after it, and older pairs are
-    deleted only after that: a kill at any moment leaves the previous complete pair."""
+    and its commit record ckpt-{step:012d}.json (step, bytes, sha256, config). The .pt is
+    written to a temporary name, fsynced and renamed; the .json is written (atomically) only
+    after it, and older pairs are deleted only after that: a kill at any moment leaves the
+    previous complete pair."""
 
     def __init__(self, folder):
         self.folder = Path(folder)

@@ -228,10 +228,11 @@ def train(algo, task, seeds, hp, out, device="auto", threads=1, progress=True, *
           fresh=False, restart_if_unusable=False, handle_signals=True, callback=None):
     """Train len(seeds) members of `algo` on `task`; returns the seed folders written.
 
-    resume: continue from out/checkpoint/seed{S} (ckpt.group_folder) when one is there; an unusable one (corrupt, truncated,
-    written by another configuration) raises CheckpointError, or, with restart_if_unusable, is
-    discarded with a warning and the run starts over. fresh: discard any checkpoint (and a
-    divergence marker) first. handle_signals: SIGTERM / SIGINT checkpoint and raise
+    resume: continue from out/checkpoint/seed{S} (ckpt.group_folder) when one is there; an
+    unusable one (corrupt, truncated, written by another configuration) raises CheckpointError,
+    or, with restart_if_unusable, is discarded with a warning and the run starts over; another
+    seed group's checkpoint of one of these seeds raises CheckpointError either way. fresh:
+    discard those checkpoints (and divergence markers) first. handle_signals: SIGTERM / SIGINT checkpoint and raise
     TrainingInterrupted. callback(step), if given, runs after every step (tests use it to
     interrupt at a given step). Raises TrainingDiverged on a NaN / inf (run.json status
     "diverged"), and again at once on a rerun of the same configuration."""
