@@ -401,6 +401,13 @@ def file_digest(path, chunk=1 << 22):
     return h.hexdigest()
 
 
+def is_checkpoint_file(name: str, temporary=False) -> bool:
+    """A checkpoint pair's file, an orphan .pt, or the divergence marker (with temporary, also
+    an interrupted save's .ckpt-* file)."""
+    return bool(re.match(r"^\.?ckpt-\d{12}\." if temporary else r"^ckpt-\d{12}\.", name)) \
+        or name == DIVERGED_MARKER
+
+
 def group_folder(out, seeds) -> Path:
     """DIR/checkpoint/seed{S} (or seeds{a}-{b}-...): one folder per process's seed group, so
     processes that train other seeds into the same DIR (the workflow's seeds_per_job = 1) never
@@ -427,11 +434,11 @@ def checkpoints_of_other_groups(out, seeds):
     for folder in sorted(p for p in root.iterdir() if p.is_dir()):
         theirs = group_seeds(folder.name)
         if theirs is not None and theirs != list(seeds) and mine & set(theirs) and \
-                any(p.name.startswith("ckpt-") or p.name == DIVERGED_MARKER
-                    for p in folder.iterdir()):
+                any(is_checkpoint_file(p.name) for p in folder.iterdir()):
             found.append((folder, theirs))
-    flat = _flat_owner(root)
-    if _flat_files(root) and (flat is None or (flat != list(seeds) and mine & set(flat))):
+    files = _flat_files(root)
+    flat = _flat_owner(files)
+    if files and (flat is None or (flat != list(seeds) and mine & set(flat))):
         found.append((root, flat))  # None: no readable record (a partial or unreadable one)
     return found
 
@@ -439,16 +446,15 @@ def checkpoints_of_other_groups(out, seeds):
 def _flat_files(root: Path):
     """Checkpoint files (pairs, orphan .pt, DIVERGED.json) directly in root, records last; a
     temporary file of an interrupted save (.ckpt-*) is nobody's checkpoint and is skipped."""
-    files = [p for p in root.iterdir() if p.is_file()
-             and (re.match(r"^ckpt-\d{12}\.", p.name) or p.name == DIVERGED_MARKER)] \
+    files = [p for p in root.iterdir() if p.is_file() and is_checkpoint_file(p.name)] \
         if root.is_dir() else []
     return sorted(files, key=lambda p: (p.suffix != DATA_SUFFIX, p.name))
 
 
-def _flat_owner(root: Path):
-    """The seeds of the checkpoint lying directly in DIR/checkpoint/ (the older layout)."""
-    files = _flat_files(root)
-    records = sorted(p for p in files if NAME.match(p.name)) or \
+def _flat_owner(files):
+    """The seeds of the checkpoint lying directly in DIR/checkpoint/ (the older layout), from
+    its newest record (files: _flat_files, sorted by name within each kind)."""
+    records = [p for p in files if NAME.match(p.name)] or \
         [p for p in files if p.name == DIVERGED_MARKER]
     try:
         return json.loads(records[-1].read_text()).get("config", {}).get("seeds")
@@ -461,10 +467,11 @@ def adopt_flat_checkpoint(out, folder, seeds):
     group's folder when it was written for these seeds; one of other seeds stays where it is
     for its own process. Returns True when files were moved."""
     flat = Path(out) / "checkpoint"
-    if _flat_owner(flat) != list(seeds):
+    files = _flat_files(flat)
+    if _flat_owner(files) != list(seeds):
         return False
     Path(folder).mkdir(parents=True, exist_ok=True)
-    for path in _flat_files(flat):  # the .pt files first: a record never points at nothing
+    for path in files:  # the .pt files first: a record never points at nothing
         path.rename(Path(folder) / path.name)
     return True
 
@@ -562,7 +569,7 @@ class CheckpointStore:
         if not self.folder.is_dir():
             return
         for path in self.folder.iterdir():
-            if re.match(r"^\.?ckpt-\d{12}\.", path.name) or path.name == DIVERGED_MARKER:
+            if is_checkpoint_file(path.name, temporary=True):
                 path.unlink(missing_ok=True)
         try:  # DIR/checkpoint/ itself stays: another seed's process may be creating its folder
             self.folder.rmdir()

@@ -10,8 +10,7 @@ agent (docs/design.md); each seed gets its own folder DIR/seed{S}/.
 
 Preemption: the loop checkpoints every checkpoint_every steps and, on SIGTERM / SIGINT, at the
 next step boundary (then exits 143 / 130) into DIR/checkpoint/seed{S}/ (one folder per seed
-group); rerunning the same command
-resumes from it, bit-identically on CPU. A NaN or inf in a loss stops the run as "diverged"
+group); rerunning the same command resumes from it, bit-identically on CPU. A NaN or inf in a loss stops the run as "diverged"
 (exit 3). See docs/checkpoint.md for what is saved, the guarantees and the exit codes.
 """
 import contextlib
@@ -232,8 +231,8 @@ def train(algo, task, seeds, hp, out, device="auto", threads=1, progress=True, *
     unusable one (corrupt, truncated, written by another configuration) raises CheckpointError,
     or, with restart_if_unusable, is discarded with a warning and the run starts over; another
     seed group's checkpoint of one of these seeds raises CheckpointError either way. fresh:
-    discard those checkpoints (and divergence markers) first. handle_signals: SIGTERM / SIGINT checkpoint and raise
-    TrainingInterrupted. callback(step), if given, runs after every step (tests use it to
+    discard those checkpoints (and divergence markers) first. handle_signals: SIGTERM / SIGINT
+    checkpoint and raise TrainingInterrupted. callback(step), if given, runs after every step (tests use it to
     interrupt at a given step). Raises TrainingDiverged on a NaN / inf (run.json status
     "diverged"), and again at once on a rerun of the same configuration."""
     torch.set_num_threads(threads)
