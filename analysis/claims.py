@@ -19,7 +19,8 @@ each task, as rliable's StratifiedBootstrap does):
 - normalised_score: the mean over tasks of (return - random) / (reference max - random), with
   tables/paper/reference_scores.csv (random policy = 0, the paper's best = 1);
 - diagnostic_gap: the mean over a run's diagnostics rows of column a - column b (e.g.
-  q_cvae_max - q_actor), averaged over seeds and tasks;
+  q_cvae_max - q_actor), averaged over seeds and tasks; `window: late` takes only the run's
+  last quarter of rows (LATE_FRACTION; the paper's "in the later stages of training");
 - value_error_gap: ToyEnv, mean |Q(s, pi(s)) - V_pi(s)| over the state grid of the baseline
   minus the target's (V_pi: the learned policy's own discounted return from s, rolled out).
 
@@ -48,7 +49,10 @@ STATISTICS = ("average_gain", "probability_of_improvement", "normalised_score",
 VERDICTS = ("supported", "contradicted", "inconclusive", "not run")
 CONFIDENCE = 0.95
 CLAIM_KEYS = {"id", "words", "where", "statistic", "target", "baseline", "pairs", "variant",
-              "tasks", "step", "paper_step", "paper_value", "rule", "per_task", "columns", "notes"}
+              "tasks", "step", "paper_step", "paper_value", "rule", "per_task", "columns", "window",
+              "notes"}
+WINDOWS = ("whole", "late")     # diagnostic_gap: all of a run's diagnostics rows, or its last quarter
+LATE_FRACTION = 0.25
 COLUMNS = ["id", "claim", "where", "comparison", "statistic", "at_step", "paper_step", "value",
            "ci_low", "ci_high", "paper_value", "rule", "verdict", "detail"]
 
@@ -92,6 +96,7 @@ class Claim:
     paper_value: object = None
     per_task: bool = False
     columns: tuple = ("q_cvae_max", "q_actor")
+    window: str = "whole"
 
     def comparison(self):
         parts = [f"{a} vs {b}" if b else a for a, b in self.pairs]
@@ -158,11 +163,17 @@ def parse_claims(data, suites: dict) -> list[Claim]:
         columns = tuple(item.get("columns", ("q_cvae_max", "q_actor")))
         if len(columns) != 2:
             _fail(cid, "'columns' must be two diagnostics columns [a, b] (statistic a - b)")
+        window = item.get("window", "whole")
+        if window not in WINDOWS:
+            _fail(cid, f"'window' must be one of {', '.join(WINDOWS)} (got {window!r})")
+        if "window" in item and stat != "diagnostic_gap":
+            _fail(cid, "'window' applies only to statistic 'diagnostic_gap'")
         claims.append(Claim(id=cid, words=str(item["words"]).strip(), where=str(item["where"]),
                             statistic=stat, tasks=tasks, step=step,
                             rule=Rule(rule["side"], float(rule["threshold"])), pairs=pairs,
                             paper_step=item.get("paper_step"), paper_value=item.get("paper_value"),
-                            per_task=bool(item.get("per_task", False)), columns=columns))
+                            per_task=bool(item.get("per_task", False)), columns=columns,
+                            window=window))
     return claims
 
 
@@ -279,7 +290,7 @@ def _run_values(claim, inputs, variant, step):
                 values[task] = {s: (v - lo) / (hi - lo) for s, v in values[task].items()}
         return values, missing
     if claim.statistic == "diagnostic_gap":
-        return _diagnostic_values(inputs, variant, claim.tasks, claim.columns)
+        return _diagnostic_values(inputs, variant, claim.tasks, claim.columns, claim.window)
     return _value_errors(inputs, variant, claim.tasks)
 
 
@@ -288,7 +299,13 @@ def _chosen_experiment(inputs, variant, task):
     return rows["experiment"].iloc[0] if len(rows) else None
 
 
-def _diagnostic_values(inputs, variant, tasks, columns):
+def late_rows(rows: pd.DataFrame) -> pd.DataFrame:
+    """One run's last LATE_FRACTION of diagnostics rows (at least one)."""
+    rows = rows.sort_values("step")
+    return rows.tail(max(1, int(np.ceil(LATE_FRACTION * len(rows)))))
+
+
+def _diagnostic_values(inputs, variant, tasks, columns, window="whole"):
     a, b = columns
     frame, out, missing = inputs.diagnostics, {}, []
     for task in tasks:
@@ -300,6 +317,11 @@ def _diagnostic_values(inputs, variant, tasks, columns):
             missing.append(f"{variant} on {task}: no diagnostics {a}, {b}")
             continue
         rows = rows.drop_duplicates(["seed", "step"])
+        if window == "late":   # each seed's own last quarter
+            rows = rows.sort_values("step")
+            size = rows.groupby("seed")["step"].transform("size")
+            keep = np.maximum(1, np.ceil(LATE_FRACTION * size).astype(int))
+            rows = rows[rows.groupby("seed").cumcount() >= size - keep]
         gap = (rows[a] - rows[b]).groupby(rows["seed"]).mean().dropna()
         if gap.empty:
             missing.append(f"{variant} on {task}: no finite {a} - {b}")
@@ -360,7 +382,8 @@ def evaluate_claim(claim: Claim, inputs: Inputs, reps=2000, seed=0) -> dict:
     whole_run = claim.statistic in ("diagnostic_gap", "value_error_gap")
     row = {"id": claim.id, "claim": claim.words, "where": claim.where,
            "comparison": claim.comparison(), "statistic": claim.statistic,
-           "at_step": ("whole run" if claim.statistic == "diagnostic_gap" else "end of run")
+           "at_step": (("last quarter of the run" if claim.window == "late" else "whole run")
+                       if claim.statistic == "diagnostic_gap" else "end of run")
            if whole_run else (step_label(step) if step else ""),
            "paper_step": step_label(claim.paper_step) if isinstance(claim.paper_step, int)
            else (claim.paper_step or ""),

@@ -20,17 +20,11 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .claims import interval, mean_over_tasks
+from .claims import interval, late_rows, mean_over_tasks
 from .io import read_bytes
 from .tables import markdown_table
 
-LATE_FRACTION = 0.25
 CI_COLUMNS = ("q_gap", "q_gap_late", "anchor_beats_actor", "final_return")
-
-
-def _late(rows: pd.DataFrame) -> pd.DataFrame:
-    rows = rows.sort_values("step")
-    return rows.tail(max(1, int(np.ceil(LATE_FRACTION * len(rows)))))
 
 
 def per_run(diagnostics: pd.DataFrame, tidy: pd.DataFrame) -> pd.DataFrame:
@@ -42,7 +36,7 @@ def per_run(diagnostics: pd.DataFrame, tidy: pd.DataFrame) -> pd.DataFrame:
         if "q_cvae_max" not in rows or rows["q_cvae_max"].isna().all():
             continue
         gap = rows["q_cvae_max"] - rows["q_actor"]
-        late = _late(rows.assign(q_gap=gap))
+        late = late_rows(rows.assign(q_gap=gap))
         run = {"task": task, "variant": variant, "seed": int(seed), "diag_rows": len(rows),
                "last_diag_step": int(rows["step"].max()), "q_gap": gap.mean(),
                "q_gap_late": late["q_gap"].mean(), "rows_gap_above_0": (gap > 0).mean()}
@@ -143,13 +137,32 @@ def mechanism_table(diagnostics, tidy, out_prefix, labels=None, reps=2000, seed=
     return summary
 
 
+CLAIMS_FILE = Path(__file__).resolve().parents[1] / "tables" / "paper" / "claims.yaml"
+
+
+def qcvae_claims(diagnostics, tidy, out_prefix, reps=2000, seed=0, claims_file=CLAIMS_FILE):
+    """The claims file's Q-CVAE claims (statistic diagnostic_gap) as verdicts from these runs:
+    out_prefix.{md,tex,csv}, the same rows as the workflow's claims table. Returns the table."""
+    import envs
+
+    from . import claims
+
+    chosen = [c for c in claims.load_claims(claims_file, envs.SUITES)
+              if c.statistic == "diagnostic_gap"]
+    table = claims.evaluate_claims(chosen, claims.Inputs(tidy, diagnostics=diagnostics),
+                                   reps=reps, seed=seed)
+    claims.write_claims_table(table, out_prefix)
+    return table
+
+
 # ------------------------------------------------------------------------------ snapshot
 def snapshot(results, out, reps=2000, seed=0):
     """The mechanism study as it stands, from whatever runs exist under RESULTS/runs (finished
     or still running; the tables say which): per experiment (the budget folder: 50k steps =
     'mechanism', the start-1000 screening budget = 'screening') the mechanism table, the
     mechanism and q_values figures, and a copy of every run's eval.csv, diagnostics.csv and
-    run.json under OUT/runs (small: commit them). The workflow builds the same tables once every
+    run.json under OUT/runs (small: commit them); for the full budget also the Q-CVAE claims'
+    verdicts (OUT/mechanism_claims.*). The workflow builds the same tables once every
     run has finished (config/mechanism.yaml); this is for a study still under way."""
     from . import figures
     from .snapshot import collect
@@ -170,6 +183,8 @@ def snapshot(results, out, reps=2000, seed=0):
                                   variant=variants[0] if "ebp" not in variants else "ebp")
         figures.learning_curve_grid(t, out / f"{experiment}_learning_curves", tasks=tasks,
                                     variants=variants)
+        if experiment == "mechanism":   # the screening's budget is not the paper's protocol
+            qcvae_claims(d, t, out / f"{experiment}_claims", reps=reps, seed=seed)
     return records
 
 

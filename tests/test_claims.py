@@ -125,6 +125,42 @@ def test_diagnostic_gap_uses_the_whole_run():
     assert row["verdict"] == "contradicted" and row["value"] == pytest.approx(-0.32)
 
 
+def test_diagnostic_gap_late_window_uses_each_runs_last_quarter():
+    # 8 rows per seed: the mean is 1.0 above the actor on the first 6, 0.5 below on the last 2;
+    # seed 2 has only 4 rows (its last quarter is 1 row, which is below)
+    tidy = pd.DataFrame(tidy_rows("e", "A", {s: 1.0 for s in SEEDS}))
+    rows = []
+    for s in SEEDS:
+        steps = range(1000, 9000 if s != 2 else 5000, 1000)
+        for i, st in enumerate(steps):
+            late = i >= len(steps) - (2 if s != 2 else 1)
+            rows.append({"experiment": "e", "task": "A", "variant": "e", "seed": s, "step": st,
+                         "q_cvae_mean": 0.0, "q_actor": 0.5 if late else -1.0})
+    diag = pd.DataFrame(rows[::-1])          # row order must not matter
+    item = dict(statistic="diagnostic_gap", variant="e", target=None, baseline=None,
+                columns=["q_cvae_mean", "q_actor"], rule={"side": "below", "threshold": 0},
+                step="final")
+    late = cl.evaluate_claim(claim(**item, window="late"), cl.Inputs(tidy, diagnostics=diag),
+                             reps=200)
+    assert late["verdict"] == "supported" and late["value"] == pytest.approx(-0.5)
+    assert late["at_step"] == "last quarter of the run"
+    whole = cl.evaluate_claim(claim(**item), cl.Inputs(tidy, diagnostics=diag), reps=200)
+    assert whole["verdict"] == "contradicted" and whole["at_step"] == "whole run"
+    # seed 2: 3 rows at +1, 1 at -0.5 -> 0.625; the others: 6 at +1, 2 at -0.5 -> 0.625
+    assert whole["value"] == pytest.approx(0.625)
+
+
+@pytest.mark.parametrize("item, message", [
+    ({"statistic": "diagnostic_gap", "variant": "e", "target": None, "baseline": None,
+      "window": "early"}, "'window' must be one of whole, late"),
+    ({"window": "late"}, "'window' applies only to statistic 'diagnostic_gap'"),
+])
+def test_bad_window_is_refused_in_one_line(item, message):
+    with pytest.raises(cl.ClaimsError) as err:
+        claim(**item)
+    assert message in str(err.value) and "\n" not in str(err.value)
+
+
 def test_value_error_gap_on_toyenv():
     tidy = pd.DataFrame(tidy_rows("ebp", "ToyEnv", {s: 1.0 for s in SEEDS})
                         + tidy_rows("td3", "ToyEnv", {s: 1.0 for s in SEEDS}))
@@ -164,7 +200,8 @@ def test_the_claims_file_parses_and_covers_the_issue():
     ids = {c.id for c in claims}
     for needed in ("gain_ebp_td3_200k", "gain_ebp_td3_1m", "gain_ebp_td3_2m",
                    "gain_ebp_ddpg_ddpg_200k", "gain_ebp_ddpg_ddpg_1m", "gain_ebp_ddpg_ddpg_2m",
-                   "nnpg_fails", "qcvae_max_above_actor", "alpha_all_above_td3",
+                   "nnpg_fails", "qcvae_max_above_actor", "qcvae_mean_below_actor_late",
+                   "alpha_all_above_td3",
                    "H_all_above_td3", "nopgc_below_pgc", "toy_value_closer"):
         assert needed in ids, needed
     paper = pd.read_csv(REPO / "tables/paper/gym_results.csv")

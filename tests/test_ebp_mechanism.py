@@ -1,6 +1,7 @@
 """EBP's mechanism diagnostics on hand-built support sets, the two readings of the Q-CVAE
 (cvae_q_z, prior_z_clip) against hand computations, and the mechanism figure."""
 import copy
+from pathlib import Path
 
 import pandas as pd
 import pytest
@@ -11,6 +12,8 @@ from algorithms import registry
 from analysis import figures
 from tests.helpers import random_batch
 from tests.test_ebp import ebp_agent
+
+REPO = Path(__file__).resolve().parents[1]
 
 
 # ---- the diagnostics on hand-built cases -----------------------------------------------------
@@ -180,3 +183,29 @@ def test_mechanism_table_hand_computed(tmp_path):
     assert row["final_return"] == pytest.approx(100.5) and row["seeds"] == 2
     assert row["q_gap_low"] <= row["q_gap"] <= row["q_gap_high"]
     assert "-0.1 [" in (tmp_path / "m.md").read_text()
+
+
+def test_snapshot_computes_the_qcvae_claims_from_real_runs(tmp_path):
+    """Two committed full-budget runs (docs/ebp_mechanism/runs) -> the snapshot's claims table:
+    one seed per task, so each interval is the point and the verdicts follow the signs."""
+    import shutil
+
+    from analysis.mechanism import snapshot
+
+    runs = REPO / "docs" / "ebp_mechanism" / "runs"
+    for task in ("HalfCheetah-v5", "Ant-v5"):
+        src = runs / task / "ebp" / "steps50000-eval5000" / "seed0"
+        shutil.copytree(src, tmp_path / "res" / "runs" / task / "ebp" / "steps50000-eval5000" / "seed0")
+    snapshot(tmp_path / "res", tmp_path / "out", reps=50)
+    table = pd.read_csv(tmp_path / "out" / "mechanism_claims.csv").set_index("id")
+    assert set(table.index) == {"qcvae_max_above_actor", "qcvae_mean_below_actor_late"}
+    diag = pd.concat(pd.read_csv(runs / t / "ebp" / "steps50000-eval5000" / "seed0" / "diagnostics.csv")
+                     .assign(task=t) for t in ("HalfCheetah-v5", "Ant-v5"))
+    gaps = (diag["q_cvae_max"] - diag["q_actor"]).groupby(diag["task"]).mean()
+    max_row = table.loc["qcvae_max_above_actor"]
+    # per task, the weakest part is shown: the task whose whole-run gap is lowest
+    assert max_row["value"] == pytest.approx(gaps.min(), abs=1e-6)
+    assert max_row["verdict"] == ("supported" if (gaps > 0).all() else
+                                  "contradicted" if (gaps < 0).any() else "inconclusive")
+    assert table.loc["qcvae_mean_below_actor_late", "at_step"] == "last quarter of the run"
+    assert (tmp_path / "out" / "mechanism_claims.md").is_file()
