@@ -24,7 +24,8 @@ from algorithms import registry  # noqa: E402
 ALGOS = ["td3", "ebp", "ddpg", "ebp_ddpg"]
 # --readings: EBP under each reading of the Q-CVAE that config/mechanism.yaml screens
 READINGS = {"ebp": {}, "ebp-zprior": {"cvae_q_z": "prior"}, "ebp-noclip": {"prior_z_clip": "inf"},
-            "ebp-klw0.1": {"kl_weight": 0.1}, "ebp-supsum": {"sup_reduce": "sum"}}
+            "ebp-klw0.5": {"kl_weight": 0.5}, "ebp-klw0.1": {"kl_weight": 0.1},
+            "ebp-supsum": {"sup_reduce": "sum"}}
 PAPER_HOURS = {"td3": 5.4, "ebp": 11.7, "ddpg": 8.1, "ebp_ddpg": 10.4}
 
 
