@@ -137,6 +137,40 @@ def mechanism_table(diagnostics, tidy, out_prefix, labels=None, reps=2000, seed=
     return summary
 
 
+def mechanism_per_seed_table(diagnostics, tidy, out_prefix, labels=None) -> pd.DataFrame:
+    """Every run's own mechanism numbers (per_run) and its return at its last evaluation:
+    out_prefix.{csv,md}, so the per-seed numbers a results note quotes are computed."""
+    from .io import write_csv, write_text
+    from .names import display_name
+
+    runs = per_run(diagnostics, tidy)
+    if runs.empty:
+        runs = pd.DataFrame(columns=["task", "variant", "seed", "last_eval_step"])
+    evals = tidy.drop_duplicates(["task", "variant", "seed", "step"]).set_index(
+        ["task", "variant", "seed", "step"])["return"]
+    runs["last_return"] = [evals.get((r.task, r.variant, r.seed, r.last_eval_step), np.nan)
+                           for r in runs.itertuples()]
+    runs["ms_per_update"] = [_ms_per_update(d) if isinstance(d, str) else np.nan
+                             for d in runs.get("run_dir", [None] * len(runs))]
+    runs = runs.sort_values(["task", "variant", "seed"]).reset_index(drop=True)
+    write_csv(f"{out_prefix}.csv", runs.drop(columns=["run_dir"], errors="ignore"))
+    header = ["task", "variant", "seed", "status", "last eval step", "max − actor", "late",
+              "rows > 0", "anchor beats actor", "active dims (late)", "KL (late)",
+              "support std (late)", "return (last eval)", "ms / update"]
+    body = [[r.task, display_name(r.variant, labels), str(r.seed), str(r.status),
+             str(r.last_eval_step), f"{r.q_gap:.3g}", f"{r.q_gap_late:.3g}",
+             f"{r.rows_gap_above_0:.2f}", f"{r.anchor_beats_actor:.2f}",
+             f"{r.kl_active_dims_late:.2f}", f"{r.cvae_kl_late:.2g}",
+             f"{r.support_action_std_late:.2g}", f"{r.last_return:.4g}",
+             f"{r.ms_per_update:.0f}" if np.isfinite(r.ms_per_update) else "–"]
+            for r in runs.itertuples()]
+    write_text(f"{out_prefix}.md", markdown_table(header, body) + (
+        "\nOne row per run, each a mean over its own diagnostics rows ('late': its last "
+        "quarter); the return is at the run's last evaluation (a run still going says so in "
+        "'status').\n"))
+    return runs
+
+
 CLAIMS_FILE = Path(__file__).resolve().parents[1] / "tables" / "paper" / "claims.yaml"
 
 
@@ -161,7 +195,8 @@ def snapshot(results, out, reps=2000, seed=0):
     or still running; the tables say which): per experiment (the budget folder: 50k steps =
     'mechanism', the start-1000 screening budget = 'screening') the mechanism table, the
     mechanism and q_values figures, and a copy of every run's eval.csv, diagnostics.csv and
-    run.json under OUT/runs (small: commit them); for the full budget also the Q-CVAE claims'
+    run.json under OUT/runs (small: commit them), a per-seed table
+    (OUT/<experiment>_mechanism_per_seed.*); for the full budget also the Q-CVAE claims'
     verdicts (OUT/mechanism_claims.*). The workflow builds the same tables once every
     run has finished (config/mechanism.yaml); this is for a study still under way."""
     from . import figures
@@ -176,6 +211,7 @@ def snapshot(results, out, reps=2000, seed=0):
         t = tidy[tidy["experiment"] == experiment]
         d = diagnostics[diagnostics["experiment"] == experiment]
         mechanism_table(d, t, out / f"{experiment}_mechanism", reps=reps, seed=seed)
+        mechanism_per_seed_table(d, t, out / f"{experiment}_mechanism_per_seed")
         variants = list(dict.fromkeys(t["variant"]))
         tasks = list(dict.fromkeys(t["task"]))
         figures.mechanism_figure(d, out / f"{experiment}_mechanism_figure", tasks, variants)

@@ -161,7 +161,7 @@ def test_mechanism_figure_draws_every_panel_and_reports_missing(tmp_path):
 
 # ---- the mechanism table ---------------------------------------------------------------------
 def test_mechanism_table_hand_computed(tmp_path):
-    from analysis.mechanism import mechanism_table
+    from analysis.mechanism import mechanism_per_seed_table, mechanism_table
 
     diag, tidy = [], []
     for seed, gap in ((0, -0.2), (1, -0.4)):
@@ -183,6 +183,12 @@ def test_mechanism_table_hand_computed(tmp_path):
     assert row["final_return"] == pytest.approx(100.5) and row["seeds"] == 2
     assert row["q_gap_low"] <= row["q_gap"] <= row["q_gap_high"]
     assert "-0.1 [" in (tmp_path / "m.md").read_text()
+
+    per_seed = mechanism_per_seed_table(pd.DataFrame(diag), pd.DataFrame(tidy), tmp_path / "p")
+    assert list(per_seed["q_gap"]) == pytest.approx([-0.025, -0.175])
+    assert list(per_seed["q_gap_late"]) == pytest.approx([-0.2, -0.4])
+    assert list(per_seed["last_return"]) == [100.0, 101.0]
+    assert "| T | EBP | 1 | finished | 4000 | -0.175 | -0.4 | 0.25 |" in (tmp_path / "p.md").read_text()
 
 
 def test_snapshot_computes_the_qcvae_claims_from_real_runs(tmp_path):
@@ -209,3 +215,5 @@ def test_snapshot_computes_the_qcvae_claims_from_real_runs(tmp_path):
                                   "contradicted" if (gaps < 0).any() else "inconclusive")
     assert table.loc["qcvae_mean_below_actor_late", "at_step"] == "last quarter of the run"
     assert (tmp_path / "out" / "mechanism_claims.md").is_file()
+    per_seed = pd.read_csv(tmp_path / "out" / "mechanism_mechanism_per_seed.csv")
+    assert len(per_seed) == 2 and set(per_seed["status"]) == {"finished"}
