@@ -318,10 +318,7 @@ def _diagnostic_values(inputs, variant, tasks, columns, window="whole"):
             continue
         rows = rows.drop_duplicates(["seed", "step"])
         if window == "late":   # each seed's own last quarter
-            rows = rows.sort_values("step")
-            size = rows.groupby("seed")["step"].transform("size")
-            keep = np.maximum(1, np.ceil(LATE_FRACTION * size).astype(int))
-            rows = rows[rows.groupby("seed").cumcount() >= size - keep]
+            rows = pd.concat(late_rows(seed_rows) for _, seed_rows in rows.groupby("seed"))
         gap = (rows[a] - rows[b]).groupby(rows["seed"]).mean().dropna()
         if gap.empty:
             missing.append(f"{variant} on {task}: no finite {a} - {b}")
