@@ -63,6 +63,20 @@ def _ms_per_update(run_dir) -> float:
         return np.nan
 
 
+def _with_final_return(runs: pd.DataFrame, tidy: pd.DataFrame) -> pd.DataFrame:
+    """runs plus final_return (the return at the last evaluation common to the (task,
+    variant)'s runs) and final_step."""
+    evals = tidy.drop_duplicates(["task", "variant", "seed", "step"])
+    parts = []
+    for (task, variant), group in runs.groupby(["task", "variant"], sort=False):
+        ev = evals[(evals["task"] == task) & (evals["variant"] == variant)]
+        common = int(ev.groupby("seed")["step"].max().min()) if len(ev) else None
+        final = (ev[ev["step"] == common].set_index("seed")["return"] if common is not None
+                 else pd.Series(dtype=float))
+        parts.append(group.assign(final_return=group["seed"].map(final), final_step=common))
+    return pd.concat(parts) if parts else runs.assign(final_return=np.nan, final_step=None)
+
+
 def mechanism_summary(diagnostics: pd.DataFrame, tidy: pd.DataFrame, reps: int = 2000,
                       seed: int = 0) -> pd.DataFrame:
     """One row per (task, variant): means over seeds, [CI] for CI_COLUMNS (see module doc)."""
@@ -70,13 +84,10 @@ def mechanism_summary(diagnostics: pd.DataFrame, tidy: pd.DataFrame, reps: int =
     rows = []
     if runs.empty:
         return pd.DataFrame(columns=["task", "variant", "seeds"])
-    evals = tidy.drop_duplicates(["task", "variant", "seed", "step"])
+    runs = _with_final_return(runs, tidy)
     for (task, variant), group in runs.groupby(["task", "variant"], sort=False):
-        ev = evals[(evals["task"] == task) & (evals["variant"] == variant)]
-        common = int(ev.groupby("seed")["step"].max().min()) if len(ev) else None
-        final = (ev[ev["step"] == common].set_index("seed")["return"] if common is not None
-                 else pd.Series(dtype=float))
-        group = group.assign(final_return=group["seed"].map(final))
+        common = group["final_step"].iloc[0]
+        common = None if pd.isna(common) else int(common)
         row = {"task": task, "variant": variant, "seeds": len(group),
                "steps": int(group["last_diag_step"].min()), "final_step": common}
         for column in CI_COLUMNS:
@@ -171,6 +182,88 @@ def mechanism_per_seed_table(diagnostics, tidy, out_prefix, labels=None) -> pd.D
     return runs
 
 
+# ------------------------------------------------------------------------------ vs the default
+COMPARED = ("q_gap", "q_gap_late", "anchor_beats_actor", "final_return")
+
+
+def reference_variant(variants) -> str | None:
+    """The reading the others are compared against: 'ebp' (the suite's default reading) when
+    it ran, else the first variant."""
+    variants = list(variants)
+    return "ebp" if "ebp" in variants else (variants[0] if variants else None)
+
+
+def difference_of_means(x, y):
+    """mean(x) - mean(y) over runs and tasks. x, y: (runs x tasks)."""
+    return np.array([x.mean(axis=0).mean() - y.mean(axis=0).mean()])
+
+
+def readings_comparison(diagnostics: pd.DataFrame, tidy: pd.DataFrame, reference=None,
+                        reps: int = 2000, seed: int = 0) -> pd.DataFrame:
+    """Each variant against the reference reading on the same task and budget, over the seeds
+    both ran (paired by seed, as the claims table pairs runs): the difference of the means of
+    each COMPARED column with its stratified-bootstrap 95% interval, and the probability that a
+    run of the variant returns more than a run of the reference (rliable's probability of
+    improvement, with its interval). One row per (task, variant)."""
+    from rliable import metrics
+
+    columns = ["task", "variant", "reference", "seeds"]
+    runs = per_run(diagnostics, tidy)
+    if runs.empty:
+        return pd.DataFrame(columns=columns)
+    runs = _with_final_return(runs, tidy)
+    reference = reference or reference_variant(dict.fromkeys(runs["variant"]))
+    rows = []
+    for task, group in runs.groupby("task", sort=False):
+        base = group[group["variant"] == reference].set_index("seed")
+        for variant, other in group.groupby("variant", sort=False):
+            if variant == reference:
+                continue
+            other = other.set_index("seed")
+            seeds = sorted(set(base.index) & set(other.index))
+            row = {"task": task, "variant": variant, "reference": reference,
+                   "seeds": len(seeds)}
+
+            def paired(column, func):
+                """(value, low, high) of func(variant's runs, reference's runs) on column."""
+                x = other.loc[seeds, column].to_numpy(dtype=float)[:, None]
+                y = base.loc[seeds, column].to_numpy(dtype=float)[:, None]
+                if not seeds or np.isnan(x).any() or np.isnan(y).any():
+                    return (np.nan,) * 3
+                return interval([x, y], func, reps, seed)
+
+            for column in COMPARED:
+                (row[f"{column}_diff"], row[f"{column}_diff_low"],
+                 row[f"{column}_diff_high"]) = paired(column, difference_of_means)
+            (row["poi_return"], row["poi_return_low"],
+             row["poi_return_high"]) = paired("final_return", metrics.probability_of_improvement)
+            rows.append(row)
+    return pd.DataFrame(rows) if rows else pd.DataFrame(columns=columns)
+
+
+def readings_comparison_table(diagnostics, tidy, out_prefix, labels=None, reference=None,
+                              reps=2000, seed=0) -> pd.DataFrame:
+    """Writes out_prefix.{csv,md} (readings_comparison); returns it."""
+    from .io import write_csv, write_text
+    from .names import display_name
+
+    table = readings_comparison(diagnostics, tidy, reference, reps, seed)
+    write_csv(f"{out_prefix}.csv", table)
+    header = ["task", "variant", "against", "common seeds", "Δ (max − actor)", "Δ late",
+              "Δ anchor beats actor", "Δ final return", "P(return > against's)"]
+    body = [[r["task"], display_name(r["variant"], labels),
+             display_name(r["reference"], labels), str(r["seeds"]),
+             _ci(r, "q_gap_diff"), _ci(r, "q_gap_late_diff"), _ci(r, "anchor_beats_actor_diff", 2),
+             _ci(r, "final_return_diff", 4), _ci(r, "poi_return", 2)]
+            for _, r in table.iterrows()]
+    note = ("\nEach reading minus the reference reading, over the seeds both ran (paired by "
+            "seed); [95% stratified-bootstrap CI over seeds]. A positive Δ (max − actor) moves "
+            "the Q-CVAE's max towards or above the actor's Q. P(return > against's) is rliable's "
+            "probability of improvement at the last common evaluation: 0.5 is no difference.\n")
+    write_text(f"{out_prefix}.md", markdown_table(header, body) + note)
+    return table
+
+
 CLAIMS_FILE = Path(__file__).resolve().parents[1] / "tables" / "paper" / "claims.yaml"
 
 
@@ -196,7 +289,9 @@ def snapshot(results, out, reps=2000, seed=0):
     'mechanism', the start-1000 screening budget = 'screening') the mechanism table, the
     mechanism and q_values figures, and a copy of every run's eval.csv, diagnostics.csv and
     run.json under OUT/runs (small: commit them), a per-seed table
-    (OUT/<experiment>_mechanism_per_seed.*); for the full budget also the Q-CVAE claims'
+    (OUT/<experiment>_mechanism_per_seed.*), each reading against the default one
+    (OUT/<experiment>_mechanism_vs_default.*), the q_values figure once per variant
+    (OUT/<experiment>_q_values[_<variant>].*); for the full budget also the Q-CVAE claims'
     verdicts (OUT/mechanism_claims.*). The workflow builds the same tables once every
     run has finished (config/mechanism.yaml); this is for a study still under way."""
     from . import figures
@@ -215,8 +310,14 @@ def snapshot(results, out, reps=2000, seed=0):
         variants = list(dict.fromkeys(t["variant"]))
         tasks = list(dict.fromkeys(t["task"]))
         figures.mechanism_figure(d, out / f"{experiment}_mechanism_figure", tasks, variants)
-        figures.q_value_evolution(d, out / f"{experiment}_q_values", tasks=tasks,
-                                  variant=variants[0] if "ebp" not in variants else "ebp")
+        reference = reference_variant(variants)
+        readings_comparison_table(d, t, out / f"{experiment}_mechanism_vs_default",
+                                  reference=reference, reps=reps, seed=seed)
+        # the paper's figure for the default reading, and again for each other reading
+        for variant in variants:
+            suffix = "" if variant == reference else f"_{variant}"
+            figures.q_value_evolution(d, out / f"{experiment}_q_values{suffix}", tasks=tasks,
+                                      variant=variant)
         figures.learning_curve_grid(t, out / f"{experiment}_learning_curves", tasks=tasks,
                                     variants=variants)
         if experiment == "mechanism":   # the screening's budget is not the paper's protocol

@@ -30,6 +30,9 @@ KIND_CAPTIONS = {
                "widths and batch they were measured at.",
     "mechanism": "EBP's Q-CVAE against its actor: max − actor target-Q, anchor-beats-actor, "
                  "latent use, returns and cost, with 95% intervals over seeds.",
+    "mechanism_vs_default": "Each EBP reading minus the default reading on the same task and "
+                            "seeds: the mechanism's numbers and P(return higher), 95% "
+                            "intervals over seeds.",
     "learning_curves": "Evaluation return vs environment step, mean over seeds with a ±0.5 std "
                        "band (the paper's convention).",
     "ablation": "The ablation's variants on its tasks, mean over seeds with a ±0.5 std band.",

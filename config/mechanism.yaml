@@ -45,7 +45,7 @@ experiments:
     tasks: [HalfCheetah-v5, Ant-v5]
     seeds: [0, 1, 2]
     budget: {steps: 50000, eval_every: 5000}
-    tables: [mechanism]
+    tables: [mechanism, mechanism_vs_default]
     figures: [q_values, mechanism, learning_curves]
     q_variant: ebp
   screening:
@@ -54,5 +54,5 @@ experiments:
     tasks: [HalfCheetah-v5]
     seeds: [0, 1]
     budget: {steps: 20000, eval_every: 5000, start_steps: 1000}
-    tables: [mechanism]
+    tables: [mechanism, mechanism_vs_default]
     figures: [mechanism, learning_curves]

@@ -3,6 +3,7 @@
 import copy
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import pytest
 import torch
@@ -189,6 +190,43 @@ def test_mechanism_table_hand_computed(tmp_path):
     assert list(per_seed["q_gap_late"]) == pytest.approx([-0.2, -0.4])
     assert list(per_seed["last_return"]) == [100.0, 101.0]
     assert "| T | EBP | 1 | finished | 4000 | -0.175 | -0.4 | 0.25 |" in (tmp_path / "p.md").read_text()
+
+
+def test_readings_against_the_default_hand_computed(tmp_path):
+    """Each reading minus `ebp` over the seeds both ran: ebp's seed 2 (no partner) is left out,
+    a reading sharing no seed with ebp gets a row without numbers."""
+    from analysis.mechanism import readings_comparison_table
+
+    runs = {("ebp", 0): (-0.5, 0.1, 100.0), ("ebp", 1): (-0.3, 0.3, 200.0),
+            ("ebp", 2): (-0.9, 0.0, 1000.0),
+            ("alt", 0): (-0.1, 0.5, 300.0), ("alt", 1): (0.1, 0.5, 400.0),
+            ("lone", 7): (0.0, 0.5, 50.0)}
+    diag, tidy = [], []
+    for (variant, seed), (gap, beats, ret) in runs.items():
+        diag.append({"task": "T", "variant": variant, "seed": seed, "step": 4000,
+                     "q_cvae_max": 1.0 + gap, "q_actor": 1.0, "anchor_beats_actor": beats})
+        for step, r in ((0, 0.0), (4000, ret)):
+            tidy.append({"task": "T", "variant": variant, "seed": seed, "step": step,
+                         "return": r})
+    table = readings_comparison_table(pd.DataFrame(diag), pd.DataFrame(tidy), tmp_path / "v",
+                                      reps=200).set_index("variant")
+    alt = table.loc["alt"]
+    assert alt["reference"] == "ebp" and alt["seeds"] == 2
+    assert alt["q_gap_diff"] == pytest.approx(0.0 - (-0.4))       # mean(-0.1, 0.1) - mean(-0.5, -0.3)
+    assert alt["q_gap_late_diff"] == pytest.approx(0.4)            # one row per run: late = whole
+    assert alt["anchor_beats_actor_diff"] == pytest.approx(0.5 - 0.2)
+    assert alt["final_return_diff"] == pytest.approx(350.0 - 150.0)  # not ebp's seed 2 (1000)
+    # every alt run returns more than every ebp run, in every resample
+    assert (alt["poi_return"], alt["poi_return_low"], alt["poi_return_high"]) == (1.0, 1.0, 1.0)
+    assert alt["q_gap_diff_low"] <= alt["q_gap_diff"] <= alt["q_gap_diff_high"]
+    lone = table.loc["lone"]
+    assert lone["seeds"] == 0 and np.isnan(lone["q_gap_diff"]) and np.isnan(lone["poi_return"])
+    text = (tmp_path / "v.md").read_text()
+    assert "| T | alt | EBP | 2 | 0.4 [" in text and "| T | lone | EBP | 0 | – |" in text
+    # the reference is the first variant when no `ebp` ran
+    only = readings_comparison_table(pd.DataFrame(diag[3:5] + diag[5:]), pd.DataFrame(tidy),
+                                     tmp_path / "w", reps=50)
+    assert list(only["reference"]) == ["alt"] and list(only["variant"]) == ["lone"]
 
 
 def test_snapshot_computes_the_qcvae_claims_from_real_runs(tmp_path):

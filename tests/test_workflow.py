@@ -99,6 +99,11 @@ BAD_CONFIGS = {
     "unknown table": (
         _set(["experiments", "e", "tables"], ["result"]),
         "config error: experiment 'e': unknown table 'result'; known tables: results,"),
+    "a mechanism table without an EBP variant": (
+        lambda cfg: cfg["experiments"]["e"].update(variants=["td3"],
+                                                   tables=["mechanism_vs_default"]),
+        "config error: experiment 'e': table 'mechanism_vs_default' needs an ebp or ebp_ddpg "
+        "variant"),
     "wrong type (schema)": (
         _set(["experiments", "e", "seeds"], "0,1"),
         "config error: experiments.e.seeds: '0,1' is not of type 'array'"),

@@ -78,8 +78,29 @@ rule table_mechanism:
         labels=experiment_labels,
         reps=PLAN.analysis["poi_reps"],
         seed=PLAN.analysis["seed"],
+        kind="mechanism",
     log:
         f"{RESULTS}/logs/tables/{{experiment}}_mechanism.log",
+    conda:
+        ENV
+    script:
+        "../scripts/table_mechanism.py"
+
+
+rule table_mechanism_vs_default:
+    input:
+        tidy=f"{RESULTS}/tidy/{{experiment}}.csv",
+        diagnostics=f"{RESULTS}/tidy/{{experiment}}_diagnostics.csv",
+    output:
+        multiext(f"{RESULTS}/tables/{{experiment}}_mechanism_vs_default", ".md", ".csv"),
+    params:
+        prefix=output_prefix,
+        labels=experiment_labels,
+        reps=PLAN.analysis["poi_reps"],
+        seed=PLAN.analysis["seed"],
+        kind="mechanism_vs_default",
+    log:
+        f"{RESULTS}/logs/tables/{{experiment}}_mechanism_vs_default.log",
     conda:
         ENV
     script:

@@ -43,6 +43,7 @@ TABLE_KINDS = {
     "results_vs_paper": "our results beside the paper's (needs paper_results)",
     "runtime": "wall-clock, throughput and memory per variant (Table tab:consumer_time)",
     "mechanism": "EBP's Q-CVAE vs the actor, latent use, returns and cost (docs/ebp_mechanism.md)",
+    "mechanism_vs_default": "each EBP reading minus the default one (ebp), paired by seed",
 }
 FIGURE_KINDS = {
     "learning_curves": "one panel per task, one curve per variant",
@@ -58,6 +59,7 @@ POOLED_FIGURE_KINDS = {
     "sample_efficiency": "rliable IQM of normalised scores vs step with 95% CIs, per suite",
 }
 TABLE_EXT = ["md", "tex", "csv"]
+TABLE_EXT_OF = {"results_vs_paper": ["md", "csv"], "mechanism_vs_default": ["md", "csv"]}
 FIGURE_EXT = ["pdf", "png", "csv"]
 BUDGET_KEYS = ("steps", "eval_every", "start_steps", "eval_episodes")
 TOY = "ToyEnv"
@@ -297,10 +299,12 @@ class Plan:
             for key in ("paper_results", "runtime_paper"):
                 if spec.get(key) and not Path(repo_path(spec[key])).is_file():
                     config_error(f"{where}: {key} file '{spec[key]}' does not exist")
-            for kind, what in (("mechanism" in figures, "figure"), ("mechanism" in tables, "table")):
+            for kind, what in (("mechanism" in figures, "figure 'mechanism'"),
+                               ("mechanism" in tables, "table 'mechanism'"),
+                               ("mechanism_vs_default" in tables, "table 'mechanism_vs_default'")):
                 if kind and not any(self.variants[v]["algo"] in ("ebp", "ebp_ddpg")
                                     for v in spec["variants"]):
-                    config_error(f"{where}: {what} 'mechanism' needs an ebp or ebp_ddpg variant")
+                    config_error(f"{where}: {what} needs an ebp or ebp_ddpg variant")
             if "toy_profile" in figures and TOY not in spec["tasks"]:
                 config_error(f"{where}: figure 'toy_profile' needs the task {TOY}")
             q_variant = spec.get("q_variant")
@@ -580,7 +584,7 @@ class Plan:
         out += [f"{base}/claims.{x}" for x in TABLE_EXT]
         for e, spec in self.experiments.items():
             for kind in spec["tables"]:
-                ext = ["md", "csv"] if kind == "results_vs_paper" else TABLE_EXT
+                ext = TABLE_EXT_OF.get(kind, TABLE_EXT)
                 out += [f"{base}/{e}_{kind}.{x}" for x in ext]
         return out
 

@@ -253,7 +253,7 @@ properties:
               type: integer
               minimum: 1
         tables:
-          description: "kinds: results, results_vs_paper, runtime, mechanism"
+          description: "kinds: results, results_vs_paper, runtime, mechanism, mechanism_vs_default"
           type: array
           uniqueItems: true
           items: {type: string}

@@ -1,5 +1,6 @@
-"""rule table_mechanism: EBP's Q-CVAE vs the actor per (task, variant), with intervals over
-seeds (analysis.mechanism.mechanism_table): {experiment}_mechanism.{md,tex,csv}."""
+"""rules table_mechanism / table_mechanism_vs_default (analysis.mechanism): EBP's Q-CVAE vs the
+actor per (task, variant), with intervals over seeds ({experiment}_mechanism.{md,tex,csv}), and
+each EBP reading minus the default one ({experiment}_mechanism_vs_default.{md,csv})."""
 import sys
 
 sys.path.insert(0, snakemake.scriptdir)  # noqa: F821
@@ -9,10 +10,11 @@ log = setup(snakemake)  # noqa: F821
 
 import pandas as pd  # noqa: E402
 
-from analysis.mechanism import mechanism_table  # noqa: E402
+from analysis.mechanism import mechanism_table, readings_comparison_table  # noqa: E402
 
 inp, p = snakemake.input, snakemake.params  # noqa: F821
-summary = mechanism_table(pd.read_csv(inp.diagnostics), pd.read_csv(inp.tidy), p.prefix,
-                          labels=dict(p.labels), reps=p.reps, seed=p.seed)
-log.info("%d (task, variant) rows", len(summary))
+write = mechanism_table if p.kind == "mechanism" else readings_comparison_table
+table = write(pd.read_csv(inp.diagnostics), pd.read_csv(inp.tidy), p.prefix,
+              labels=dict(p.labels), reps=p.reps, seed=p.seed)
+log.info("%s: %d (task, variant) rows", p.kind, len(table))
 write_sources(snakemake)  # noqa: F821
