@@ -9,6 +9,9 @@ Columns (the diagnostics are docs/ebp.md's):
 - rows_gap_above_0: fraction of a run's diagnostics rows with q_gap > 0 ("consistently");
 - anchor_beats_actor: each run's mean of the per-state fraction;
 - kl_active_dims_late, cvae_kl_late, support_action_std_late: means over the last quarter;
+- g_late: Eq. (margin_cos)'s gradient correction over the last quarter (0: J_Q's and J_Sup's
+  gradients agree; above 1 - m: they conflict, and the pull towards the anchor is strengthened);
+- anchor_actor_dist_late: the anchor's distance from pi(s) in action units, last quarter;
 - final_return: the return at the last evaluation common to the variant's runs;
 - ms_per_update: 1000 / run.json's updates_per_s (finished runs; the CPU may be shared).
 """
@@ -40,7 +43,8 @@ def per_run(diagnostics: pd.DataFrame, tidy: pd.DataFrame) -> pd.DataFrame:
         run = {"task": task, "variant": variant, "seed": int(seed), "diag_rows": len(rows),
                "last_diag_step": int(rows["step"].max()), "q_gap": gap.mean(),
                "q_gap_late": late["q_gap"].mean(), "rows_gap_above_0": (gap > 0).mean()}
-        for column in ("anchor_beats_actor", "kl_active_dims", "cvae_kl", "support_action_std"):
+        for column in ("anchor_beats_actor", "kl_active_dims", "cvae_kl", "support_action_std",
+                       "g", "anchor_actor_dist"):
             if column in rows:
                 run[column] = rows[column].mean()
                 run[f"{column}_late"] = late[column].mean()
@@ -98,7 +102,7 @@ def mechanism_summary(diagnostics: pd.DataFrame, tidy: pd.DataFrame, reps: int =
             value, low, high = interval([values[:, None]], mean_over_tasks, reps, seed)
             row[column], row[f"{column}_low"], row[f"{column}_high"] = value, low, high
         for column in ("rows_gap_above_0", "kl_active_dims_late", "cvae_kl_late",
-                       "support_action_std_late"):
+                       "support_action_std_late", "g_late", "anchor_actor_dist_late"):
             row[column] = group[column].mean() if column in group else np.nan
         costs = [c for c in (_ms_per_update(d) for d in group["run_dir"].dropna())
                  if np.isfinite(c)]
@@ -109,11 +113,17 @@ def mechanism_summary(diagnostics: pd.DataFrame, tidy: pd.DataFrame, reps: int =
 
 
 def _ci(row, column, digits=3):
-    value = row[column]
+    value = row.get(column, np.nan)
     if not np.isfinite(value):
         return "–"
     return (f"{value:.{digits}g} [{row[column + '_low']:.{digits}g}, "
             f"{row[column + '_high']:.{digits}g}]")
+
+
+def _num(row, column, spec):
+    """row[column] formatted with spec, '–' where the column is absent or not finite."""
+    value = row.get(column, np.nan)
+    return "–" if value is None or not np.isfinite(value) else format(value, spec)
 
 
 def mechanism_table(diagnostics, tidy, out_prefix, labels=None, reps=2000, seed=0):
@@ -125,20 +135,23 @@ def mechanism_table(diagnostics, tidy, out_prefix, labels=None, reps=2000, seed=
     summary = mechanism_summary(diagnostics, tidy, reps, seed)
     write_csv(f"{out_prefix}.csv", summary)
     header = ["task", "variant", "seeds (finished)", "steps", "Q-CVAE max − actor Q",
-              "late (last 25 %)", "rows > 0", "anchor beats actor", "active latent dims (late)",
-              "KL (late)", "support std (late)", "final return", "ms / update"]
+              "late (last 25 %)", "rows > 0", "anchor beats actor", "g (late)",
+              "anchor–actor distance (late)", "active latent dims (late)", "KL (late)",
+              "support std (late)", "final return", "ms / update"]
     body = []
     for _, r in summary.iterrows():
         body.append([r["task"], display_name(r["variant"], labels),
                      f"{r['seeds']} ({r['finished']})", str(r["steps"]), _ci(r, "q_gap"),
-                     _ci(r, "q_gap_late"), f"{r['rows_gap_above_0']:.2f}",
-                     _ci(r, "anchor_beats_actor", 2), f"{r['kl_active_dims_late']:.2f}",
-                     f"{r['cvae_kl_late']:.2g}", f"{r['support_action_std_late']:.2g}",
-                     _ci(r, "final_return", 4),
-                     f"{r['ms_per_update']:.0f}" if np.isfinite(r["ms_per_update"]) else "–"])
+                     _ci(r, "q_gap_late"), _num(r, "rows_gap_above_0", ".2f"),
+                     _ci(r, "anchor_beats_actor", 2), _num(r, "g_late", ".2f"),
+                     _num(r, "anchor_actor_dist_late", ".2f"),
+                     _num(r, "kl_active_dims_late", ".2f"), _num(r, "cvae_kl_late", ".2g"),
+                     _num(r, "support_action_std_late", ".2g"), _ci(r, "final_return", 4),
+                     _num(r, "ms_per_update", ".0f")])
     note = ("\nMeans over seeds; [95% stratified-bootstrap CI over seeds]. Q values are the "
             "target critics' min; 'rows > 0' is the fraction of diagnostics rows where the "
-            "Q-CVAE's max beats the actor (the paper: 'consistently higher').\n")
+            "Q-CVAE's max beats the actor (the paper: 'consistently higher'); g is Eq. "
+            "(margin_cos)'s gradient correction (0: J_Q's and J_Sup's gradients agree).\n")
     write_text(f"{out_prefix}.md", markdown_table(header, body) + note)
     lines = [r"\begin{tabular}{" + "l" * len(header) + "}", r"\toprule",
              " & ".join(latex_escape(h) for h in header) + r" \\", r"\midrule"]
@@ -166,15 +179,17 @@ def mechanism_per_seed_table(diagnostics, tidy, out_prefix, labels=None) -> pd.D
     runs = runs.sort_values(["task", "variant", "seed"]).reset_index(drop=True)
     write_csv(f"{out_prefix}.csv", runs.drop(columns=["run_dir"], errors="ignore"))
     header = ["task", "variant", "seed", "status", "last eval step", "max − actor", "late",
-              "rows > 0", "anchor beats actor", "active dims (late)", "KL (late)",
-              "support std (late)", "return (last eval)", "ms / update"]
-    body = [[r.task, display_name(r.variant, labels), str(r.seed), str(r.status),
-             str(r.last_eval_step), f"{r.q_gap:.3g}", f"{r.q_gap_late:.3g}",
-             f"{r.rows_gap_above_0:.2f}", f"{r.anchor_beats_actor:.2f}",
-             f"{r.kl_active_dims_late:.2f}", f"{r.cvae_kl_late:.2g}",
-             f"{r.support_action_std_late:.2g}", f"{r.last_return:.4g}",
-             f"{r.ms_per_update:.0f}" if np.isfinite(r.ms_per_update) else "–"]
-            for r in runs.itertuples()]
+              "rows > 0", "anchor beats actor", "g (late)", "anchor–actor distance (late)",
+              "active dims (late)", "KL (late)", "support std (late)", "return (last eval)",
+              "ms / update"]
+    body = [[r["task"], display_name(r["variant"], labels), str(r["seed"]), str(r["status"]),
+             str(r["last_eval_step"]), _num(r, "q_gap", ".3g"), _num(r, "q_gap_late", ".3g"),
+             _num(r, "rows_gap_above_0", ".2f"), _num(r, "anchor_beats_actor", ".2f"),
+             _num(r, "g_late", ".2f"), _num(r, "anchor_actor_dist_late", ".2f"),
+             _num(r, "kl_active_dims_late", ".2f"), _num(r, "cvae_kl_late", ".2g"),
+             _num(r, "support_action_std_late", ".2g"), _num(r, "last_return", ".4g"),
+             _num(r, "ms_per_update", ".0f")]
+            for _, r in runs.iterrows()]
     write_text(f"{out_prefix}.md", markdown_table(header, body) + (
         "\nOne row per run, each a mean over its own diagnostics rows ('late': its last "
         "quarter); the return is at the run's last evaluation (a run still going says so in "
@@ -183,7 +198,7 @@ def mechanism_per_seed_table(diagnostics, tidy, out_prefix, labels=None) -> pd.D
 
 
 # ------------------------------------------------------------------------------ vs the default
-COMPARED = ("q_gap", "q_gap_late", "anchor_beats_actor", "final_return")
+COMPARED = ("q_gap", "q_gap_late", "anchor_beats_actor", "g_late", "final_return")
 
 
 def reference_variant(variants) -> str | None:
@@ -226,6 +241,8 @@ def readings_comparison(diagnostics: pd.DataFrame, tidy: pd.DataFrame, reference
 
             def paired(column, func):
                 """(value, low, high) of func(variant's runs, reference's runs) on column."""
+                if column not in other or column not in base:
+                    return (np.nan,) * 3
                 x = other.loc[seeds, column].to_numpy(dtype=float)[:, None]
                 y = base.loc[seeds, column].to_numpy(dtype=float)[:, None]
                 if not seeds or np.isnan(x).any() or np.isnan(y).any():
@@ -250,11 +267,11 @@ def readings_comparison_table(diagnostics, tidy, out_prefix, labels=None, refere
     table = readings_comparison(diagnostics, tidy, reference, reps, seed)
     write_csv(f"{out_prefix}.csv", table)
     header = ["task", "variant", "against", "common seeds", "Δ (max − actor)", "Δ late",
-              "Δ anchor beats actor", "Δ final return", "P(return > against's)"]
+              "Δ anchor beats actor", "Δ g (late)", "Δ final return", "P(return > against's)"]
     body = [[r["task"], display_name(r["variant"], labels),
              display_name(r["reference"], labels), str(r["seeds"]),
              _ci(r, "q_gap_diff"), _ci(r, "q_gap_late_diff"), _ci(r, "anchor_beats_actor_diff", 2),
-             _ci(r, "final_return_diff", 4), _ci(r, "poi_return", 2)]
+             _ci(r, "g_late_diff", 2), _ci(r, "final_return_diff", 4), _ci(r, "poi_return", 2)]
             for _, r in table.iterrows()]
     note = ("\nEach reading minus the reference reading, over the seeds both ran (paired by "
             "seed); [95% stratified-bootstrap CI over seeds]. A positive Δ (max − actor) moves "

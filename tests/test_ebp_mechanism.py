@@ -171,7 +171,7 @@ def test_mechanism_table_hand_computed(tmp_path):
             diag.append({"task": "T", "variant": "ebp", "seed": seed, "step": step,
                          "q_cvae_max": 1.0 + (0.5 if i == 0 else gap), "q_actor": 1.0,
                          "anchor_beats_actor": 0.1, "kl_active_dims": 4 - i, "cvae_kl": 0.1,
-                         "support_action_std": 0.01})
+                         "support_action_std": 0.01, "g": 0.2 * i, "anchor_actor_dist": 1.0})
         for step, ret in ((0, 0.0), (4000, 100.0 + seed)):
             tidy.append({"task": "T", "variant": "ebp", "seed": seed, "step": step, "return": ret,
                          "run_dir": str(tmp_path / f"s{seed}"), "status": "finished"})
@@ -181,6 +181,7 @@ def test_mechanism_table_hand_computed(tmp_path):
     assert row["q_gap"] == pytest.approx(-0.1) and row["rows_gap_above_0"] == pytest.approx(0.25)
     assert row["q_gap_late"] == pytest.approx(-0.3)          # the last row of each seed
     assert row["kl_active_dims_late"] == pytest.approx(1.0)
+    assert row["g_late"] == pytest.approx(0.6) and row["anchor_actor_dist_late"] == 1.0
     assert row["final_return"] == pytest.approx(100.5) and row["seeds"] == 2
     assert row["q_gap_low"] <= row["q_gap"] <= row["q_gap_high"]
     assert "-0.1 [" in (tmp_path / "m.md").read_text()
@@ -197,14 +198,15 @@ def test_readings_against_the_default_hand_computed(tmp_path):
     a reading sharing no seed with ebp gets a row without numbers."""
     from analysis.mechanism import readings_comparison_table
 
-    runs = {("ebp", 0): (-0.5, 0.1, 100.0), ("ebp", 1): (-0.3, 0.3, 200.0),
-            ("ebp", 2): (-0.9, 0.0, 1000.0),
-            ("alt", 0): (-0.1, 0.5, 300.0), ("alt", 1): (0.1, 0.5, 400.0),
-            ("lone", 7): (0.0, 0.5, 50.0)}
+    runs = {("ebp", 0): (-0.5, 0.1, 1.0, 100.0), ("ebp", 1): (-0.3, 0.3, 1.2, 200.0),
+            ("ebp", 2): (-0.9, 0.0, 1.5, 1000.0),
+            ("alt", 0): (-0.1, 0.5, 0.6, 300.0), ("alt", 1): (0.1, 0.5, 0.6, 400.0),
+            ("lone", 7): (0.0, 0.5, 0.0, 50.0)}
     diag, tidy = [], []
-    for (variant, seed), (gap, beats, ret) in runs.items():
+    for (variant, seed), (gap, beats, g, ret) in runs.items():
         diag.append({"task": "T", "variant": variant, "seed": seed, "step": 4000,
-                     "q_cvae_max": 1.0 + gap, "q_actor": 1.0, "anchor_beats_actor": beats})
+                     "q_cvae_max": 1.0 + gap, "q_actor": 1.0, "anchor_beats_actor": beats,
+                     "g": g})
         for step, r in ((0, 0.0), (4000, ret)):
             tidy.append({"task": "T", "variant": variant, "seed": seed, "step": step,
                          "return": r})
@@ -215,6 +217,7 @@ def test_readings_against_the_default_hand_computed(tmp_path):
     assert alt["q_gap_diff"] == pytest.approx(0.0 - (-0.4))       # mean(-0.1, 0.1) - mean(-0.5, -0.3)
     assert alt["q_gap_late_diff"] == pytest.approx(0.4)            # one row per run: late = whole
     assert alt["anchor_beats_actor_diff"] == pytest.approx(0.5 - 0.2)
+    assert alt["g_late_diff"] == pytest.approx(0.6 - 1.1)
     assert alt["final_return_diff"] == pytest.approx(350.0 - 150.0)  # not ebp's seed 2 (1000)
     # every alt run returns more than every ebp run, in every resample
     assert (alt["poi_return"], alt["poi_return_low"], alt["poi_return_high"]) == (1.0, 1.0, 1.0)
