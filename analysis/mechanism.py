@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .claims import interval, late_rows, mean_over_tasks
+from .claims import gap_of_means, interval, late_rows, mean_over_tasks
 from .io import read_bytes
 from .tables import markdown_table
 
@@ -208,9 +208,21 @@ def reference_variant(variants) -> str | None:
     return "ebp" if "ebp" in variants else (variants[0] if variants else None)
 
 
-def difference_of_means(x, y):
-    """mean(x) - mean(y) over runs and tasks. x, y: (runs x tasks)."""
-    return np.array([x.mean(axis=0).mean() - y.mean(axis=0).mean()])
+def _paired(other, base, seeds, column, func, reps, seed):
+    """(value, low, high) of func(variant's runs, reference's runs) on column over seeds; NaNs
+    where the column or a seed's value is missing."""
+    if not seeds or column not in other or column not in base:
+        return (np.nan,) * 3
+    x = other.loc[seeds, column].to_numpy(dtype=float)[:, None]
+    y = base.loc[seeds, column].to_numpy(dtype=float)[:, None]
+    if np.isnan(x).any() or np.isnan(y).any():
+        return (np.nan,) * 3
+    return interval([x, y], func, reps, seed)
+
+
+def _difference(x, y):
+    """mean(x) - mean(y): claims.gap_of_means with its arguments the other way round."""
+    return gap_of_means(y, x)
 
 
 def readings_comparison(diagnostics: pd.DataFrame, tidy: pd.DataFrame, reference=None,
@@ -238,22 +250,11 @@ def readings_comparison(diagnostics: pd.DataFrame, tidy: pd.DataFrame, reference
             seeds = sorted(set(base.index) & set(other.index))
             row = {"task": task, "variant": variant, "reference": reference,
                    "seeds": len(seeds)}
-
-            def paired(column, func):
-                """(value, low, high) of func(variant's runs, reference's runs) on column."""
-                if column not in other or column not in base:
-                    return (np.nan,) * 3
-                x = other.loc[seeds, column].to_numpy(dtype=float)[:, None]
-                y = base.loc[seeds, column].to_numpy(dtype=float)[:, None]
-                if not seeds or np.isnan(x).any() or np.isnan(y).any():
-                    return (np.nan,) * 3
-                return interval([x, y], func, reps, seed)
-
             for column in COMPARED:
-                (row[f"{column}_diff"], row[f"{column}_diff_low"],
-                 row[f"{column}_diff_high"]) = paired(column, difference_of_means)
-            (row["poi_return"], row["poi_return_low"],
-             row["poi_return_high"]) = paired("final_return", metrics.probability_of_improvement)
+                (row[f"{column}_diff"], row[f"{column}_diff_low"], row[f"{column}_diff_high"]) = \
+                    _paired(other, base, seeds, column, _difference, reps, seed)
+            row["poi_return"], row["poi_return_low"], row["poi_return_high"] = _paired(
+                other, base, seeds, "final_return", metrics.probability_of_improvement, reps, seed)
             rows.append(row)
     return pd.DataFrame(rows) if rows else pd.DataFrame(columns=columns)
 
