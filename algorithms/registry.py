@@ -73,6 +73,16 @@ def defaults(algo: str) -> dict:
     return {**agent_class(algo).HYPERPARAMS, **LOOP_HYPERPARAMS}
 
 
+def as_recorded(algo: str, hyperparams: dict) -> dict:
+    """A run's recorded hyperparameters with the keys it lacks because it predates them, set
+    to what it ran with: a key missing from an old run normally means the behaviour before the
+    switch existed, which is the switch's default; where a default changed later, the class's
+    FORMER_DEFAULTS {key: value} gives that older behaviour instead. Other missing keys stay
+    missing (comparisons fill them with today's defaults)."""
+    former = getattr(agent_class(algo), "FORMER_DEFAULTS", None) or {}
+    return {**former, **hyperparams}
+
+
 _NUMBER = r"[-+]?(?:inf|\d+(?:\.\d*)?(?:e[-+]?\d+)?)"
 _BOUND = re.compile(rf"^(>=|>|<=|<)\s*({_NUMBER})$")
 _INTERVAL = re.compile(rf"^([\[(])\s*({_NUMBER})\s*,\s*({_NUMBER})\s*([\])])$")

@@ -73,6 +73,17 @@ def _defaults(algo):
         return {}
 
 
+def recorded_hyperparams(algo, hp) -> dict:
+    """A run's recorded hyperparameters as it ran (registry.as_recorded: a key it predates
+    whose default changed since takes the older value); a plug-in not importable here: as
+    recorded."""
+    from algorithms import registry
+    try:
+        return registry.as_recorded(algo, hp or {})
+    except (registry.ConfigError, ImportError, AttributeError):
+        return dict(hp or {})
+
+
 def full_hyperparams(algo, hp) -> dict:
     """hp with every registry key the run lacks at its default (a switch added later, whose
     default is the old behaviour, does not make an older run another run), minus the keys of
@@ -339,9 +350,10 @@ def _bundle_run(bundle, z, entry, where) -> BundleRun:
         raise BundleError(f"{where}: run folder {folder!r} is not runs/<task>/<variant>/...")
     shas = {n: bundle.manifest["files"][f"{folder}/{n}"] for n in RUN_FILES
             if f"{folder}/{n}" in bundle.manifest["files"]}
+    algo = str(run.get("algo"))
     return BundleRun(bundle, folder, str(run.get("task", parts[0])), parts[1],
-                     int(run.get("seed", -1)), str(run.get("algo")),
-                     run.get("hyperparams") or {}, str(run.get("status")),
+                     int(run.get("seed", -1)), algo,
+                     recorded_hyperparams(algo, run.get("hyperparams")), str(run.get("status")),
                      content_digest(shas), entry.get("benchmark"))
 
 

@@ -216,6 +216,25 @@ def test_identity_ignores_checkpointing_and_the_seed_group_but_not_the_budget():
         B.run_identity("ToyEnv", "td3", {**hp, "gamma": 1.0}, 0)
 
 
+def test_a_run_older_than_a_changed_default_keeps_the_value_it_ran_with(monkeypatch):
+    """A key a recorded run lacks is its default then: today's default, unless the class names
+    a FORMER_DEFAULTS value (the default changed after the key was added)."""
+    from algorithms.td3 import TD3
+
+    hp = registry.resolve("td3", {})
+    older = {k: v for k, v in hp.items() if k != "update_start"}
+    assert B.recorded_hyperparams("td3", older) == older
+    monkeypatch.setattr(TD3, "FORMER_DEFAULTS", {"update_start": "start_steps_old"},
+                        raising=False)
+    as_ran = B.recorded_hyperparams("td3", older)
+    assert as_ran["update_start"] == "start_steps_old"
+    assert B.run_identity("ToyEnv", "td3", as_ran, 0) != B.run_identity("ToyEnv", "td3", hp, 0)
+    # a run that records the key keeps its own value
+    assert B.recorded_hyperparams("td3", hp)["update_start"] == hp["update_start"]
+    assert B.hyperparam_difference("td3", as_ran, {}) == (
+        f"'update_start' is start_steps_old there, {hp['update_start']} here")
+
+
 # ----------------------------------------------------------------------------- outside curves
 TASKS = {"HalfCheetah-v5": "gym", "ToyEnv": "toy"}
 GOOD_CSV = ("suite,task,algorithm,seed,step,return\n"

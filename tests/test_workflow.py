@@ -415,6 +415,50 @@ def test_a_run_stopped_behind_snakemakes_back_is_named_and_resumes_once_its_run_
     assert finished["resumes"][0]["step"] == record["interrupted"]["step"]
 
 
+def test_a_finished_run_made_with_other_settings_stops_the_plan_and_is_kept(tmp_path):
+    """A variant's `set` edited (or a default changed) after its run finished: Snakemake would
+    take the old outputs as done and table them under settings they were not made with. The
+    plan stops in one line naming the run and the setting, before any job, and leaves the run's
+    files as they were; stating the run's own value (here the default) is accepted, and so is
+    a run.json from before a switch existed (the key missing: its default)."""
+    import json
+
+    steps, sets = 300, {"hidden": 16, "batch_size": 8, "eval_episodes": 1}
+    config, workdir, group = toy_td3_study(tmp_path, steps, 150, [0], {"set": sets})
+    target = f"results/runs/ToyEnv/td3/steps{steps}-eval150-start50/seed0/run.json"
+    done = snakemake(target, "--cores", "1", f"--configfile={config}", workdir=workdir)
+    assert done.returncode == 0, done.stderr[-2000:]
+    seed_dir = group / "seed0"
+    files = {p.name: p.read_bytes() for p in seed_dir.iterdir() if p.is_file()}
+
+    def plan_with(variant_set):
+        cfg = yaml.safe_load(config.read_text())
+        cfg["variants"]["td3"]["set"] = variant_set
+        config.write_text(yaml.safe_dump(cfg))
+        return snakemake(target, "-n", "--quiet", "rules", f"--configfile={config}",
+                         workdir=workdir)
+
+    edited = plan_with({"tau": 0.01})
+    assert edited.returncode != 0
+    errors = [line for line in edited.stderr.splitlines() if line.startswith("config error")]
+    assert len(errors) == 1, edited.stderr[-2000:]
+    assert f"steps{steps}-eval150-start50/seed0/run.json ended with other settings" in errors[0]
+    assert "variant 'td3'" in errors[0] and "'tau' is 0.005 there, 0.01 here" in errors[0]
+    assert "train" not in edited.stdout
+    assert {p.name: p.read_bytes() for p in seed_dir.iterdir() if p.is_file()} == files
+
+    stated = plan_with({"tau": 0.005})  # the run's value, stated: the same run
+    assert stated.returncode == 0, stated.stderr[-2000:]
+    assert "train" not in job_counts(stated.stdout)
+
+    record = json.loads(files["run.json"])
+    del record["hyperparams"]["policy_noise"]  # as written before that key existed
+    (seed_dir / "run.json").write_text(json.dumps(record))
+    older = plan_with({})
+    assert older.returncode == 0, older.stderr[-2000:]
+    assert "train" not in job_counts(older.stdout)
+
+
 def test_one_seed_per_job_trains_the_seeds_of_a_run_side_by_side(tmp_path):
     """train.seeds_per_job = 1 (the paper, mechanism and readings configs) gives every seed of
     a run its own job with the same --out: with 2 cores both train at once, each with its own

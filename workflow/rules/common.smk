@@ -158,7 +158,7 @@ class Plan:
         self._check_variants()
         self._build_runs()
         if workflow.is_main_process:  # not in every job's own parse (SLURM: thousands)
-            self._warn_stopped_runs()
+            self._check_recorded_runs()
         self._check_pools()
         self._load_imports()
         self._load_curves()
@@ -381,20 +381,53 @@ class Plan:
                 for s in g:
                     self.seed_dirs[key + (s,)] = self.seed_dir(*key, g, s)
 
-    def _warn_stopped_runs(self):
-        """A run stopped by a signal after Snakemake forgot its job (its shell died first:
-        docs/checkpoint.md, "Stopping one job by hand") has outputs Snakemake takes as done, so
-        it would never resume. run.json tells: status "running" with an `interrupted` record,
-        which a resumed process never carries (it restarts from the checkpoint's record)."""
-        stopped = []
-        for seed_dir in self.seed_dirs.values():
+    def _check_recorded_runs(self):
+        """Reads each planned run's run.json once, for the two states in which Snakemake would
+        take a run's outputs as done when they are not what the config asks (docs/workflow.md,
+        "Finished runs are checked against the config"):
+        - a run that ended (finished or diverged) with other settings than its variant asks
+          now (the variant's `set` edited, or a default changed since): its numbers would be
+          tabled under settings they were not made with, so the plan stops, naming the first
+          such run and the setting, and nothing is deleted;
+        - a run stopped by a signal after Snakemake forgot its job (its shell died first:
+          docs/checkpoint.md, "Stopping one job by hand"): status "running" with an
+          `interrupted` record, which a resumed process never carries; it would never
+          resume, so the plan warns."""
+        from analysis.bundle import hyperparam_difference, recorded_hyperparams
+
+        stopped, contradicting = [], []
+        for (task, canon, tag, _seed), seed_dir in self.seed_dirs.items():
             try:
                 record = json.loads(Path(seed_dir, "run.json").read_text())
             except (OSError, ValueError):
                 continue
-            if (isinstance(record, dict) and record.get("status") == "running"
-                    and isinstance(record.get("interrupted"), dict)):
+            if not isinstance(record, dict):
+                continue
+            if record.get("status") == "running" and isinstance(record.get("interrupted"), dict):
                 stopped.append((seed_dir, record["interrupted"]))
+            cell = self.cells[(task, canon, tag)]
+            table = self.algo_tables.get(cell["algo"])
+            recorded = record.get("hyperparams")
+            if (record.get("status") not in ("finished", "diverged") or table is None
+                    or not isinstance(recorded, dict)):
+                continue
+            if record.get("algo") != cell["algo"]:
+                contradicting.append((seed_dir, canon, f"its algorithm is {record.get('algo')} "
+                                                       f"there, {cell['algo']} here"))
+                continue
+            # keys the registry no longer knows cannot be asked for: not compared
+            known = {k: v for k, v in recorded.items() if k in table}
+            diff = hyperparam_difference(cell["algo"], recorded_hyperparams(cell["algo"], known),
+                                         cell["overrides"], ignore=BUDGET_KEYS)
+            if diff:
+                contradicting.append((seed_dir, canon, diff))
+        if contradicting:
+            where, canon, diff = contradicting[0]
+            more = f" (and {len(contradicting) - 1} more)" if len(contradicting) > 1 else ""
+            config_error(f"{where}/run.json{more} ended with other settings than variant "
+                         f"'{canon}' asks now: {diff} (there: the run, here: the config); its "
+                         "results would be taken as done. Give the variant the run's setting, "
+                         "or move the run's folder away to train it anew")
         if stopped:
             where, info = stopped[0]
             more = f" and {len(stopped) - 1} more" if len(stopped) > 1 else ""
