@@ -285,9 +285,12 @@ def readings_comparison_table(diagnostics, tidy, out_prefix, labels=None, refere
 CLAIMS_FILE = Path(__file__).resolve().parents[1] / "tables" / "paper" / "claims.yaml"
 
 
-def qcvae_claims(diagnostics, tidy, out_prefix, reps=2000, seed=0, claims_file=CLAIMS_FILE):
+def qcvae_claims(diagnostics, tidy, out_prefix, reps=2000, seed=0, claims_file=CLAIMS_FILE,
+                 shown_as=None):
     """The claims file's Q-CVAE claims (statistic diagnostic_gap) as verdicts from these runs:
-    out_prefix.{md,tex,csv}, the same rows as the workflow's claims table. Returns the table."""
+    out_prefix.{md,tex,csv}, the same rows as the workflow's claims table. shown_as: the
+    reading whose runs stand in for the claims' variant 'ebp', named so in the comparison and
+    detail columns. Returns the table."""
     import envs
 
     from . import claims
@@ -296,6 +299,10 @@ def qcvae_claims(diagnostics, tidy, out_prefix, reps=2000, seed=0, claims_file=C
               if c.statistic == "diagnostic_gap"]
     table = claims.evaluate_claims(chosen, claims.Inputs(tidy, diagnostics=diagnostics),
                                    reps=reps, seed=seed)
+    if shown_as:
+        for column in ("comparison", "detail"):
+            table[column] = table[column].astype(str).str.replace(r"\bebp(?= on )", shown_as,
+                                                                  regex=True)
     claims.write_claims_table(table, out_prefix)
     return table
 
@@ -310,7 +317,8 @@ def snapshot(results, out, reps=2000, seed=0):
     (OUT/<experiment>_mechanism_per_seed.*), each reading against the default one
     (OUT/<experiment>_mechanism_vs_default.*), the q_values figure once per variant
     (OUT/<experiment>_q_values[_<variant>].*); for the full budget also the Q-CVAE claims'
-    verdicts (OUT/mechanism_claims.*). The workflow builds the same tables once every
+    verdicts, for each reading in the place of the reference (OUT/mechanism_claims[_<variant>].*).
+    The workflow builds the same tables once every
     run has finished (config/mechanism.yaml); this is for a study still under way."""
     from . import figures
     from .snapshot import collect
@@ -339,8 +347,20 @@ def snapshot(results, out, reps=2000, seed=0):
         figures.learning_curve_grid(t, out / f"{experiment}_learning_curves", tasks=tasks,
                                     variants=variants)
         if experiment == "mechanism":   # the screening's budget is not the paper's protocol
-            qcvae_claims(d, t, out / f"{experiment}_claims", reps=reps, seed=seed)
+            # the claims name variant 'ebp': judged for each reading in its place
+            for variant in variants:
+                suffix = "" if variant == reference else f"_{variant}"
+                qcvae_claims(_as_variant(d, variant), _as_variant(t, variant),
+                             out / f"{experiment}_claims{suffix}", reps=reps, seed=seed,
+                             shown_as=variant)
     return records
+
+
+def _as_variant(frame: pd.DataFrame, variant, name="ebp") -> pd.DataFrame:
+    """frame's rows of `variant` under `name`, the variant the claims file names."""
+    rows = frame[frame["variant"] == variant].copy()
+    rows["variant"] = name
+    return rows
 
 
 if __name__ == "__main__":

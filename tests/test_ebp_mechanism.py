@@ -258,3 +258,20 @@ def test_snapshot_computes_the_qcvae_claims_from_real_runs(tmp_path):
     assert (tmp_path / "out" / "mechanism_claims.md").is_file()
     per_seed = pd.read_csv(tmp_path / "out" / "mechanism_mechanism_per_seed.csv")
     assert len(per_seed) == 2 and set(per_seed["status"]) == {"finished"}
+
+    # another reading is judged in the reference's place, from its own runs only
+    src = runs / "HalfCheetah-v5" / "ebp-zprior" / "steps50000-eval5000" / "seed0"
+    shutil.copytree(src, tmp_path / "res2" / "runs" / "HalfCheetah-v5" / "ebp-zprior" /
+                    "steps50000-eval5000" / "seed0")
+    shutil.copytree(tmp_path / "res" / "runs", tmp_path / "res2" / "runs", dirs_exist_ok=True)
+    snapshot(tmp_path / "res2", tmp_path / "out2", reps=50)
+    same = pd.read_csv(tmp_path / "out2" / "mechanism_claims.csv").set_index("id")
+    assert same.loc["qcvae_max_above_actor", "value"] == max_row["value"]
+    other = pd.read_csv(tmp_path / "out2" / "mechanism_claims_ebp-zprior.csv").set_index("id")
+    zprior = pd.read_csv(src / "diagnostics.csv")
+    gap = (zprior["q_cvae_max"] - zprior["q_actor"]).mean()
+    row = other.loc["qcvae_max_above_actor"]
+    assert row["verdict"] == "not run" and row["comparison"].startswith("ebp-zprior on ")
+    assert "missing: ebp-zprior on Ant-v5" in row["detail"]
+    assert f"ebp-zprior on HalfCheetah-v5 only: {gap:.3g} [" in row["detail"]
+
