@@ -60,6 +60,7 @@ def load_class(spec: str):
                           f"single-seed method(s) {', '.join(missing)} (docs/own_algorithm.md)")
     return type(cls.__name__, (SingleSeedAgents,),
                 {"PLAIN": cls, "HYPERPARAMS": cls.HYPERPARAMS,
+                 "FORMER_DEFAULTS": getattr(cls, "FORMER_DEFAULTS", None) or {},
                  "DISPLAY_NAME": getattr(cls, "DISPLAY_NAME", cls.__name__),
                  "__module__": cls.__module__})
 

@@ -181,15 +181,18 @@ def run_config(algo, task, seeds, hp) -> dict:
 def config_difference(saved: dict, current: dict):
     """A short description of the first difference between two run_config()s, or None. A key
     that one side lacks counts as its registry default there: a switch added to the registry
-    later, whose default is the old behaviour, does not make older runs another configuration."""
+    later, whose default is the old behaviour, does not make older runs another configuration;
+    where that default changed since, the saved side takes the value it ran with
+    (registry.as_recorded: the class's FORMER_DEFAULTS)."""
     for key in ("algo", "task", "seeds"):
         if saved.get(key) != current[key]:
             return f"{key} is {saved.get(key)} there, {current[key]} now"
     try:
         defaults = {k: v[0] for k, v in registry.defaults(current["algo"]).items()}
+        old = registry.as_recorded(current["algo"], saved.get("hyperparams", {}))
     except registry.ConfigError:
-        defaults = {}
-    old, new = saved.get("hyperparams", {}), current["hyperparams"]
+        defaults, old = {}, saved.get("hyperparams", {})
+    new = current["hyperparams"]
     for key in sorted(set(old) | set(new)):
         was = old.get(key, defaults.get(key, "<unset>"))
         now = new.get(key, defaults.get(key, "<unset>"))

@@ -283,26 +283,26 @@ def readings_comparison_table(diagnostics, tidy, out_prefix, labels=None, refere
 
 
 CLAIMS_FILE = Path(__file__).resolve().parents[1] / "tables" / "paper" / "claims.yaml"
+EBP_ALGOS = ("ebp", "ebp_ddpg")  # the algorithms with a Q-CVAE
 
 
 def qcvae_claims(diagnostics, tidy, out_prefix, reps=2000, seed=0, claims_file=CLAIMS_FILE,
-                 shown_as=None):
+                 variant=None):
     """The claims file's Q-CVAE claims (statistic diagnostic_gap) as verdicts from these runs:
-    out_prefix.{md,tex,csv}, the same rows as the workflow's claims table. shown_as: the
-    reading whose runs stand in for the claims' variant 'ebp', named so in the comparison and
-    detail columns. Returns the table."""
+    out_prefix.{md,tex,csv}, the same rows as the workflow's claims table. variant: judge that
+    reading in the place of the variant the claims name. Returns the table."""
+    import dataclasses
+
     import envs
 
     from . import claims
 
     chosen = [c for c in claims.load_claims(claims_file, envs.SUITES)
               if c.statistic == "diagnostic_gap"]
+    if variant:
+        chosen = [dataclasses.replace(c, pairs=[(variant, None)]) for c in chosen]
     table = claims.evaluate_claims(chosen, claims.Inputs(tidy, diagnostics=diagnostics),
                                    reps=reps, seed=seed)
-    if shown_as:
-        for column in ("comparison", "detail"):
-            table[column] = table[column].astype(str).str.replace(r"\bebp(?= on )", shown_as,
-                                                                  regex=True)
     claims.write_claims_table(table, out_prefix)
     return table
 
@@ -317,7 +317,8 @@ def snapshot(results, out, reps=2000, seed=0):
     (OUT/<experiment>_mechanism_per_seed.*), each reading against the default one
     (OUT/<experiment>_mechanism_vs_default.*), the q_values figure once per variant
     (OUT/<experiment>_q_values[_<variant>].*); for the full budget also the Q-CVAE claims'
-    verdicts, for each reading in the place of the reference (OUT/mechanism_claims[_<variant>].*).
+    verdicts (OUT/mechanism_claims.*), and again with each other EBP reading in the place of
+    the claims' variant 'ebp' (OUT/mechanism_claims_<variant>.*).
     The workflow builds the same tables once every
     run has finished (config/mechanism.yaml); this is for a study still under way."""
     from . import figures
@@ -347,20 +348,13 @@ def snapshot(results, out, reps=2000, seed=0):
         figures.learning_curve_grid(t, out / f"{experiment}_learning_curves", tasks=tasks,
                                     variants=variants)
         if experiment == "mechanism":   # the screening's budget is not the paper's protocol
-            # the claims name variant 'ebp': judged for each reading in its place
-            for variant in variants:
-                suffix = "" if variant == reference else f"_{variant}"
-                qcvae_claims(_as_variant(d, variant), _as_variant(t, variant),
-                             out / f"{experiment}_claims{suffix}", reps=reps, seed=seed,
-                             shown_as=variant)
+            # the claims name variant 'ebp': each other EBP reading is judged in its place
+            qcvae_claims(d, t, out / f"{experiment}_claims", reps=reps, seed=seed)
+            ebps = set(t.loc[t["algo"].isin(EBP_ALGOS), "variant"])
+            for variant in (v for v in variants if v in ebps and v != "ebp"):
+                qcvae_claims(d, t, out / f"{experiment}_claims_{variant}", reps=reps, seed=seed,
+                             variant=variant)
     return records
-
-
-def _as_variant(frame: pd.DataFrame, variant, name="ebp") -> pd.DataFrame:
-    """frame's rows of `variant` under `name`, the variant the claims file names."""
-    rows = frame[frame["variant"] == variant].copy()
-    rows["variant"] = name
-    return rows
 
 
 if __name__ == "__main__":

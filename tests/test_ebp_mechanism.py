@@ -271,7 +271,7 @@ def test_snapshot_computes_the_qcvae_claims_from_real_runs(tmp_path):
     zprior = pd.read_csv(src / "diagnostics.csv")
     gap = (zprior["q_cvae_max"] - zprior["q_actor"]).mean()
     row = other.loc["qcvae_max_above_actor"]
-    assert row["verdict"] == "not run" and row["comparison"].startswith("ebp-zprior on ")
+    assert row["verdict"] == "not run" and row["comparison"] == "ebp-zprior on HalfCheetah-v5, Ant-v5"
     assert "missing: ebp-zprior on Ant-v5" in row["detail"]
     assert f"ebp-zprior on HalfCheetah-v5 only: {gap:.3g} [" in row["detail"]
 

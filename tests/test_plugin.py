@@ -46,6 +46,14 @@ def test_the_example_is_a_single_seed_agent_with_its_own_name():
         registry.resolve(EXAMPLE, {"hidden": "0"})
 
 
+def test_a_single_seed_plugins_former_defaults_reach_the_recorded_runs(monkeypatch):
+    plain = registry.agent_class(EXAMPLE).PLAIN
+    assert registry.as_recorded(EXAMPLE, {}) == {}
+    monkeypatch.setattr(plain, "FORMER_DEFAULTS", {"tau": 0.01}, raising=False)
+    assert registry.as_recorded(EXAMPLE, {}) == {"tau": 0.01}
+    assert registry.as_recorded(EXAMPLE, {"tau": 0.005}) == {"tau": 0.005}
+
+
 def test_a_member_axis_class_loads_as_it_is():
     from algorithms.td3 import TD3
     assert registry.agent_class("algorithms.td3:TD3") is TD3

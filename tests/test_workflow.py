@@ -444,19 +444,39 @@ def test_a_finished_run_made_with_other_settings_stops_the_plan_and_is_kept(tmp_
     assert len(errors) == 1, edited.stderr[-2000:]
     assert f"steps{steps}-eval150-start50/seed0/run.json ended with other settings" in errors[0]
     assert "variant 'td3'" in errors[0] and "'tau' is 0.005 there, 0.01 here" in errors[0]
-    assert "train" not in edited.stdout
     assert {p.name: p.read_bytes() for p in seed_dir.iterdir() if p.is_file()} == files
 
     stated = plan_with({"tau": 0.005})  # the run's value, stated: the same run
     assert stated.returncode == 0, stated.stderr[-2000:]
     assert "train" not in job_counts(stated.stdout)
 
+    # a default changed since the run (its record says 0.01): the plan stops while the config
+    # leaves the key at today's default, and takes the run as it is once the config names the
+    # run's value, although the train command (its `--set`) then differs from the one that
+    # made it: no params trigger (profiles/default) deletes and retrains it
     record = json.loads(files["run.json"])
-    del record["hyperparams"]["policy_noise"]  # as written before that key existed
+    record["hyperparams"]["tau"] = 0.01
+    (seed_dir / "run.json").write_text(json.dumps(record))
+    assert plan_with({}).returncode != 0
+    kept = plan_with({"tau": 0.01})
+    assert kept.returncode == 0, kept.stderr[-2000:]
+    assert "train" not in job_counts(kept.stdout)
+
+    # a key the run predates is its default then
+    del record["hyperparams"]["policy_noise"]
+    record["hyperparams"]["tau"] = 0.005
     (seed_dir / "run.json").write_text(json.dumps(record))
     older = plan_with({})
     assert older.returncode == 0, older.stderr[-2000:]
     assert "train" not in job_counts(older.stdout)
+
+    # a train.set key (not in the run's path) is compared too
+    cfg = yaml.safe_load(config.read_text())
+    cfg["train"]["set"]["eval_episodes"] = 2
+    config.write_text(yaml.safe_dump(cfg))
+    episodes = snakemake(target, "-n", f"--configfile={config}", workdir=workdir)
+    assert episodes.returncode != 0, episodes.stderr
+    assert "'eval_episodes' is 1.0 there, 2.0 here" in episodes.stderr, episodes.stderr
 
 
 def test_one_seed_per_job_trains_the_seeds_of_a_run_side_by_side(tmp_path):

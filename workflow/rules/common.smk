@@ -417,17 +417,22 @@ class Plan:
                 continue
             # keys the registry no longer knows cannot be asked for: not compared
             known = {k: v for k, v in recorded.items() if k in table}
+            # steps is the path's; start_steps and eval_episodes are there only when the
+            # budget sets them, so they are compared (the overrides hold the budget's)
             diff = hyperparam_difference(cell["algo"], recorded_hyperparams(cell["algo"], known),
-                                         cell["overrides"], ignore=BUDGET_KEYS)
+                                         cell["overrides"], ignore=("steps",))
             if diff:
                 contradicting.append((seed_dir, canon, diff))
         if contradicting:
             where, canon, diff = contradicting[0]
-            more = f" (and {len(contradicting) - 1} more)" if len(contradicting) > 1 else ""
-            config_error(f"{where}/run.json{more} ended with other settings than variant "
-                         f"'{canon}' asks now: {diff} (there: the run, here: the config); its "
-                         "results would be taken as done. Give the variant the run's setting, "
-                         "or move the run's folder away to train it anew")
+            variants = sorted({c[1] for c in contradicting})
+            more = (f"; {len(contradicting)} runs of variant(s) {_known(variants)} in all"
+                    if len(contradicting) > 1 else "")
+            config_error(f"{where}/run.json ended with other settings than variant '{canon}' "
+                         f"asks now: {diff} (there: the run, here: the config){more}. Nothing "
+                         "is trained or deleted. To keep using the run, give the variant its "
+                         "value; to train the new setting beside it, give that a new variant "
+                         "name; to replace it, move the run's folder away")
         if stopped:
             where, info = stopped[0]
             more = f" and {len(stopped) - 1} more" if len(stopped) > 1 else ""

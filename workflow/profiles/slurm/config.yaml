@@ -22,6 +22,9 @@ slurm-requeue: true
 # One failed run (a diverged seed, a node failure) must not stop the rest of the grid.
 keep-going: true
 rerun-incomplete: true
+# as profiles/default (not read when this profile is named): no params trigger; the plan
+# checks finished runs against the config (docs/workflow.md)
+rerun-triggers: [mtime, input, code, software-env]
 printshellcmds: true
 
 # Without an accounting database (AccountingStorageType=accounting_storage/none, as on the
