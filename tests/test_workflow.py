@@ -36,6 +36,9 @@ def _fast_env():
 
 
 ENV = _fast_env()
+# Snakemake's own notice, printed at every start that reads the repository's workflow profile
+PROFILE_NOTICE = ("Using workflow specific profile profiles/default for setting default command "
+                  "line arguments.")
 
 
 def snakemake(*args, workdir, timeout=300):
@@ -150,7 +153,8 @@ def test_bad_configs_stop_with_one_line_before_any_job(tmp_path):
     failures = []
     for name, (_, expected) in BAD_CONFIGS.items():
         result, workdir = results[name]
-        lines = [line for line in (result.stdout + result.stderr).splitlines() if line.strip()]
+        lines = [line for line in (result.stdout + result.stderr).splitlines()
+                 if line.strip() and line != PROFILE_NOTICE]
         if result.returncode == 0:
             failures.append(f"{name}: snakemake exited 0")
         elif len(lines) != 1 or not lines[0].startswith(expected):
