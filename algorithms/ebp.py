@@ -42,8 +42,9 @@ EBP_EXTRAS = {
     "cvae_lr": (3e-4, "Adam learning rate of the Q-CVAE", "> 0"),
     "kl_weight": (1.0, "weight of the KL term of Eq. (Rec) (BCQ: 0.5; the paper and B2PD: 1.0)",
                   ">= 0"),
-    "cvae_q_z": ("encoder", "z of Eq. (cvae_q): the encoder's sample of the batch action (B2PD) "
-                 "or the clipped prior sample the anchor is decoded from", ("encoder", "prior")),
+    "cvae_q_z": ("prior", "z of Eq. (cvae_q): the clipped prior sample the anchor is decoded "
+                 "from, or the encoder's sample of the batch action (B2PD; the default before "
+                 "2026-12-18, docs/ebp.md)", ("prior", "encoder")),
     "prior_z_clip": (0.5, "clip c of prior samples z ~ N(0, I) -> [-c, c] (anchor, and H_Q with "
                      "cvae_q_z=prior); BCQ: 0.5; inf: no clip; > 0", "> 0"),
 }
@@ -86,6 +87,8 @@ class EBP(TD3):
     """EBP on TD3: twin critics, target policy smoothing, d = 1, plus the Q-CVAE guidance."""
 
     HYPERPARAMS = HYPERPARAMS
+    # a run that does not record cvae_q_z predates the switch: it scored the encoder's z
+    FORMER_DEFAULTS = {"cvae_q_z": "encoder"}
 
     def __init__(self, obs_dim, act_dim, action_low, action_high, seeds, hp, device):
         super().__init__(obs_dim, act_dim, action_low, action_high, seeds, hp, device)
@@ -114,8 +117,9 @@ class EBP(TD3):
     def cvae_losses(self, batch):
         """Eq. (Rec) terms and Eq. (cvae_q) on the batch: per-member [N] each, with graph.
 
-        H_Q uses the reconstruction of the batch action, q_omega(s, z) with z the encoder's
-        reparameterised sample (as the authors' B2PD code), scored by the ONLINE critics."""
+        H_Q scores q_omega(s, z) with the ONLINE critics; z (cvae_q_z) is a clipped prior
+        sample, the decoder path the anchor is drawn from (default), or the encoder's
+        reparameterised sample of the batch action, i.e. its reconstruction (B2PD)."""
         obs, act = batch["obs"], batch["act"]
         eps = self.randn(obs.shape[1], self.cvae.latent_dim)
         recon, mean, std, _ = self.cvae(obs, act, eps)
@@ -124,7 +128,7 @@ class EBP(TD3):
         kl = per_member_mean(kl_elem)                                  # Eq. Rec, KL term
         kl_dims = kl_elem.detach().mean(dim=1)                         # [N, latent], diagnostic
         if self.hp["cvae_q_z"] == "prior" and self.hp["alpha"] != 0:
-            # the other reading: H_Q scores the decoder's sampling path, the anchor's own
+            # H_Q trains the decoder's sampling path, the anchor's own (docs/ebp_mechanism.md)
             scored = self.cvae.decode(obs, self.prior_z(obs.shape[1]))
         else:
             scored = recon

@@ -22,10 +22,13 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from algorithms import registry  # noqa: E402
 
 ALGOS = ["td3", "ebp", "ddpg", "ebp_ddpg"]
-# --readings: EBP under each reading of the Q-CVAE that config/mechanism.yaml screens
-READINGS = {"ebp": {}, "ebp-zprior": {"cvae_q_z": "prior"}, "ebp-noclip": {"prior_z_clip": "inf"},
-            "ebp-klw0.5": {"kl_weight": 0.5}, "ebp-klw0.1": {"kl_weight": 0.1},
-            "ebp-supsum": {"sup_reduce": "sum"}}
+# --readings: EBP under each reading of the Q-CVAE that config/mechanism.yaml screens, named
+# as there (its reference `ebp` is the former default, H_Q on the encoder's z)
+ENCODER = {"cvae_q_z": "encoder"}
+READINGS = {"ebp": ENCODER, "ebp-zprior": {"cvae_q_z": "prior"},
+            "ebp-noclip": {**ENCODER, "prior_z_clip": "inf"},
+            "ebp-klw0.5": {**ENCODER, "kl_weight": 0.5}, "ebp-klw0.1": {**ENCODER, "kl_weight": 0.1},
+            "ebp-supsum": {**ENCODER, "sup_reduce": "sum"}}
 PAPER_HOURS = {"td3": 5.4, "ebp": 11.7, "ddpg": 8.1, "ebp_ddpg": 10.4}
 
 

@@ -28,14 +28,19 @@ analysis:
   profile_reps: 1000
 
 variants:
-  ebp: {algo: ebp, label: "EBP (current reading)"}
+  # The study's reference: the reading that was the suite's default when it ran (H_Q on the
+  # encoder's z). The default is cvae_q_z=prior since this study (docs/ebp.md), so every
+  # reading made relative to the former default names cvae_q_z: encoder; the workflow refuses
+  # a finished run whose recorded settings differ from its variant's (docs/workflow.md).
+  ebp: {algo: ebp, set: {cvae_q_z: encoder}, label: "EBP (H_Q on encoder z, former default)"}
   td3: {algo: td3}
-  # the readings the paper leaves open (docs/ebp.md), each one switch away from the default
-  ebp-zprior: {algo: ebp, set: {cvae_q_z: prior}, label: "EBP (H_Q on prior z)"}
-  ebp-noclip: {algo: ebp, set: {prior_z_clip: .inf}, label: "EBP (prior z unclipped)"}
-  ebp-klw0.5: {algo: ebp, set: {kl_weight: 0.5}, label: "EBP (KL weight 0.5)"}
-  ebp-klw0.1: {algo: ebp, set: {kl_weight: 0.1}, label: "EBP (KL weight 0.1)"}
-  ebp-supsum: {algo: ebp, set: {sup_reduce: sum}, label: "EBP (J_Sup summed)"}
+  # the readings the paper leaves open (docs/ebp.md), each one switch away from the reference
+  ebp-zprior: {algo: ebp, set: {cvae_q_z: prior}, label: "EBP (H_Q on prior z, the default)"}
+  ebp-noclip: {algo: ebp, set: {cvae_q_z: encoder, prior_z_clip: .inf},
+               label: "EBP (prior z unclipped)"}
+  ebp-klw0.5: {algo: ebp, set: {cvae_q_z: encoder, kl_weight: 0.5}, label: "EBP (KL weight 0.5)"}
+  ebp-klw0.1: {algo: ebp, set: {cvae_q_z: encoder, kl_weight: 0.1}, label: "EBP (KL weight 0.1)"}
+  ebp-supsum: {algo: ebp, set: {cvae_q_z: encoder, sup_reduce: sum}, label: "EBP (J_Sup summed)"}
 
 experiments:
   mechanism:

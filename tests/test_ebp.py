@@ -45,6 +45,8 @@ def test_defaults_follow_the_paper_table():
         assert hp["cvae_hidden"] == 750 and hp["cvae_lr"] == 3e-4 and hp["kl_weight"] == 1.0
         assert hp["hidden"] == 256 and hp["batch_size"] == 256 and hp["tau"] == 5e-3
         assert hp["policy_noise"] == 0.2 and hp["noise_clip"] == 0.5 and hp["expl_noise"] == 0.1
+        # the paper leaves H_Q's z open; the prior's reading is the one its figure bears out
+        assert hp["cvae_q_z"] == "prior" and cls.FORMER_DEFAULTS == {"cvae_q_z": "encoder"}
 
 
 def test_cvae_shapes_and_bounds():
@@ -190,7 +192,9 @@ def test_mu_schedule():
 # ---- Eq. (CVAE): the Q-CVAE loss -------------------------------------------------------------
 @pytest.mark.parametrize("alpha", [0.0, 0.11])
 def test_cvae_step_equals_hand_computation(alpha):
-    agent = ebp_agent(alpha=alpha)
+    """The encoder reading (H_Q on the reconstruction); the prior one, the default, is in
+    tests/test_ebp_mechanism.py."""
+    agent = ebp_agent(alpha=alpha, cvae_q_z="encoder")
     batch = random_batch(1, 8, agent.obs_dim, agent.act_dim, seed=1)
     obs, act = batch["obs"], batch["act"]
     cvae = copy.deepcopy(agent.cvae)
@@ -268,7 +272,7 @@ def test_members_independent(algo):
 
 
 def test_ebp_ddpg_uses_one_critic():
-    agent = ebp_agent("ebp_ddpg")
+    agent = ebp_agent("ebp_ddpg", cvae_q_z="encoder")
     assert len(agent.critic.heads) == 1
     batch = random_batch(1, 8, agent.obs_dim, agent.act_dim)
     rec, kl, h_q, _ = agent.cvae_losses(batch)

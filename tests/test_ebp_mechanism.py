@@ -94,7 +94,7 @@ def test_prior_z_clip_bounds_the_anchor_samples():
 
 @pytest.mark.parametrize("alpha", [0.11, 0.0])
 def test_cvae_q_z_prior_scores_the_decoded_prior_sample(alpha):
-    agent = ebp_agent(cvae_q_z="prior", alpha=alpha)
+    agent = ebp_agent(alpha=alpha)  # the default reading
     batch = random_batch(1, 8, agent.obs_dim, agent.act_dim, seed=2)
     obs, act = batch["obs"], batch["act"]
     cvae = copy.deepcopy(agent.cvae)
@@ -119,11 +119,25 @@ def test_cvae_q_z_prior_scores_the_decoded_prior_sample(alpha):
 
 
 def test_encoder_and_prior_readings_differ_only_in_the_q_term():
-    a, b = ebp_agent(), ebp_agent(cvae_q_z="prior")
+    a, b = ebp_agent(cvae_q_z="encoder"), ebp_agent()
     batch = random_batch(1, 8, a.obs_dim, a.act_dim, seed=3)
     ra, ka, qa, _ = a.cvae_losses(batch)
     rb, kb, qb, _ = b.cvae_losses(batch)
     assert torch.equal(ra, rb) and torch.equal(ka, kb) and not torch.equal(qa, qb)
+
+
+def test_a_run_recorded_before_the_switch_counts_as_the_encoder_reading():
+    """Runs made before cvae_q_z existed scored the encoder's z: a run.json without the key is
+    that reading, not today's default, for bundles and for the workflow's check."""
+    from analysis.bundle import hyperparam_difference, recorded_hyperparams
+
+    older = {k: v for k, v in registry.resolve("ebp", {}).items() if k != "cvae_q_z"}
+    assert recorded_hyperparams("ebp", older)["cvae_q_z"] == "encoder"
+    assert recorded_hyperparams("ebp_ddpg", older)["cvae_q_z"] == "encoder"
+    assert hyperparam_difference("ebp", recorded_hyperparams("ebp", older), {}) == \
+        "'cvae_q_z' is encoder there, prior here"
+    assert hyperparam_difference("ebp", recorded_hyperparams("ebp", older),
+                                 {"cvae_q_z": "encoder"}) is None
 
 
 def test_switch_values_are_checked():
