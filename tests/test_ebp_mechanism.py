@@ -138,6 +138,12 @@ def test_a_run_recorded_before_the_switch_counts_as_the_encoder_reading():
         "'cvae_q_z' is encoder there, prior here"
     assert hyperparam_difference("ebp", recorded_hyperparams("ebp", older),
                                  {"cvae_q_z": "encoder"}) is None
+    # the CLI's own check ("already finished", resume) fills it the same way
+    from algorithms.train import config_difference
+    current = {"algo": "ebp", "task": "Ant-v5", "seeds": [0],
+               "hyperparams": registry.resolve("ebp", {})}
+    assert config_difference({**current, "hyperparams": older}, current) == \
+        "hyperparameter 'cvae_q_z' is encoder there, prior now"
 
 
 def test_switch_values_are_checked():
