@@ -308,7 +308,23 @@ def qcvae_claims(diagnostics, tidy, out_prefix, reps=2000, seed=0, claims_file=C
 
 
 # ------------------------------------------------------------------------------ snapshot
-def snapshot(results, out, reps=2000, seed=0):
+MECHANISM_CONFIG = Path(__file__).resolve().parents[1] / "config" / "mechanism.yaml"
+
+
+def config_labels(config=MECHANISM_CONFIG) -> dict:
+    """{variant: label} of a workflow config's variants (the names its runs are filed under);
+    {} when the file is absent or has none."""
+    import yaml
+
+    try:
+        variants = yaml.safe_load(Path(config).read_text()).get("variants") or {}
+    except (OSError, AttributeError, yaml.YAMLError):
+        return {}
+    return {name: v["label"] for name, v in variants.items()
+            if isinstance(v, dict) and v.get("label")}
+
+
+def snapshot(results, out, reps=2000, seed=0, labels_from=MECHANISM_CONFIG):
     """The mechanism study as it stands, from whatever runs exist under RESULTS/runs (finished
     or still running; the tables say which): per experiment (the budget folder: 50k steps =
     'mechanism', the start-1000 screening budget = 'screening') the mechanism table, the
@@ -316,7 +332,8 @@ def snapshot(results, out, reps=2000, seed=0):
     run.json under OUT/runs (small: commit them), a per-seed table
     (OUT/<experiment>_mechanism_per_seed.*), each reading against the default one
     (OUT/<experiment>_mechanism_vs_default.*), the q_values figure once per variant
-    (OUT/<experiment>_q_values[_<variant>].*); for the full budget also the Q-CVAE claims'
+    (OUT/<experiment>_q_values[_<variant>].*), variants labelled as config/mechanism.yaml labels
+    them (labels_from); for the full budget also the Q-CVAE claims'
     verdicts (OUT/mechanism_claims.*), and again with each other EBP reading in the place of
     the claims' variant 'ebp' (OUT/mechanism_claims_<variant>.*).
     The workflow builds the same tables once every
@@ -326,19 +343,21 @@ def snapshot(results, out, reps=2000, seed=0):
     from .tidy import load_diagnostics, load_runs
 
     out = Path(out)
+    labels = config_labels(labels_from)
     records = collect(results, out, lambda budget: "screening" if "-start" in budget
                       else "mechanism")
     tidy, diagnostics = load_runs(records), load_diagnostics(records)
     for experiment in sorted({r["experiment"] for r in records}):
         t = tidy[tidy["experiment"] == experiment]
         d = diagnostics[diagnostics["experiment"] == experiment]
-        mechanism_table(d, t, out / f"{experiment}_mechanism", reps=reps, seed=seed)
-        mechanism_per_seed_table(d, t, out / f"{experiment}_mechanism_per_seed")
+        mechanism_table(d, t, out / f"{experiment}_mechanism", labels, reps=reps, seed=seed)
+        mechanism_per_seed_table(d, t, out / f"{experiment}_mechanism_per_seed", labels)
         variants = list(dict.fromkeys(t["variant"]))
         tasks = list(dict.fromkeys(t["task"]))
-        figures.mechanism_figure(d, out / f"{experiment}_mechanism_figure", tasks, variants)
+        figures.mechanism_figure(d, out / f"{experiment}_mechanism_figure", tasks, variants,
+                                 labels=labels)
         reference = reference_variant(variants)
-        readings_comparison_table(d, t, out / f"{experiment}_mechanism_vs_default",
+        readings_comparison_table(d, t, out / f"{experiment}_mechanism_vs_default", labels,
                                   reference=reference, reps=reps, seed=seed)
         # the paper's figure for the default reading, and again for each other reading
         for variant in variants:
@@ -346,7 +365,7 @@ def snapshot(results, out, reps=2000, seed=0):
             figures.q_value_evolution(d, out / f"{experiment}_q_values{suffix}", tasks=tasks,
                                       variant=variant)
         figures.learning_curve_grid(t, out / f"{experiment}_learning_curves", tasks=tasks,
-                                    variants=variants)
+                                    variants=variants, labels=labels)
         if experiment == "mechanism":   # the screening's budget is not the paper's protocol
             # the claims name variant 'ebp': each other EBP reading is judged in its place
             qcvae_claims(d, t, out / f"{experiment}_claims", reps=reps, seed=seed)
