@@ -202,8 +202,9 @@ COMPARED = ("q_gap", "q_gap_late", "anchor_beats_actor", "g_late", "final_return
 
 
 def reference_variant(variants) -> str | None:
-    """The reading the others are compared against: 'ebp' (the suite's default reading) when
-    it ran, else the first variant."""
+    """The reading the others are compared against: variant 'ebp' when it ran (the plain EBP
+    of a config; in config/mechanism.yaml the former default, the study's reference), else
+    the first variant."""
     variants = list(variants)
     return "ebp" if "ebp" in variants else (variants[0] if variants else None)
 
@@ -330,7 +331,7 @@ def snapshot(results, out, reps=2000, seed=0, labels_from=MECHANISM_CONFIG):
     'mechanism', the start-1000 screening budget = 'screening') the mechanism table, the
     mechanism and q_values figures, and a copy of every run's eval.csv, diagnostics.csv and
     run.json under OUT/runs (small: commit them), a per-seed table
-    (OUT/<experiment>_mechanism_per_seed.*), each reading against the default one
+    (OUT/<experiment>_mechanism_per_seed.*), each reading against the reference one
     (OUT/<experiment>_mechanism_vs_default.*), the q_values figure once per variant
     (OUT/<experiment>_q_values[_<variant>].*), variants labelled as config/mechanism.yaml labels
     them (labels_from); for the full budget also the Q-CVAE claims'
@@ -359,7 +360,7 @@ def snapshot(results, out, reps=2000, seed=0, labels_from=MECHANISM_CONFIG):
         reference = reference_variant(variants)
         readings_comparison_table(d, t, out / f"{experiment}_mechanism_vs_default", labels,
                                   reference=reference, reps=reps, seed=seed)
-        # the paper's figure for the default reading, and again for each other reading
+        # the paper's figure for the reference reading, and again for each other reading
         for variant in variants:
             suffix = "" if variant == reference else f"_{variant}"
             figures.q_value_evolution(d, out / f"{experiment}_q_values{suffix}", tasks=tasks,

@@ -37,10 +37,13 @@ variants:
   # the readings the paper leaves open (docs/ebp.md), each one switch away from the reference
   ebp-zprior: {algo: ebp, set: {cvae_q_z: prior}, label: "EBP (H_Q on prior z, the default)"}
   ebp-noclip: {algo: ebp, set: {cvae_q_z: encoder, prior_z_clip: .inf},
-               label: "EBP (prior z unclipped)"}
-  ebp-klw0.5: {algo: ebp, set: {cvae_q_z: encoder, kl_weight: 0.5}, label: "EBP (KL weight 0.5)"}
-  ebp-klw0.1: {algo: ebp, set: {cvae_q_z: encoder, kl_weight: 0.1}, label: "EBP (KL weight 0.1)"}
-  ebp-supsum: {algo: ebp, set: {cvae_q_z: encoder, sup_reduce: sum}, label: "EBP (J_Sup summed)"}
+               label: "EBP (encoder z, prior z unclipped)"}
+  ebp-klw0.5: {algo: ebp, set: {cvae_q_z: encoder, kl_weight: 0.5},
+              label: "EBP (encoder z, KL weight 0.5)"}
+  ebp-klw0.1: {algo: ebp, set: {cvae_q_z: encoder, kl_weight: 0.1},
+              label: "EBP (encoder z, KL weight 0.1)"}
+  ebp-supsum: {algo: ebp, set: {cvae_q_z: encoder, sup_reduce: sum},
+              label: "EBP (encoder z, J_Sup summed)"}
 
 experiments:
   mechanism:

@@ -214,6 +214,8 @@ def test_cvae_step_equals_hand_computation(alpha):
     diag = agent.cvae_step(batch)
     torch.testing.assert_close(diag["cvae_recon"], rec.detach().reshape(1))
     torch.testing.assert_close(diag["cvae_kl"], kl.detach().reshape(1))
+    if alpha:  # H_Q itself: one Adam step from zero state hardly shows the Q term's share
+        torch.testing.assert_close(diag["cvae_q"], (-0.5 * (q1 + q2)).mean().detach().reshape(1))
     for mine, theirs in zip(agent.cvae.parameters(), cvae.parameters()):
         torch.testing.assert_close(mine, theirs, atol=1e-6, rtol=1e-5)
 
@@ -271,14 +273,18 @@ def test_members_independent(algo):
     assert_members_independent(algo, **SMALL)
 
 
-def test_ebp_ddpg_uses_one_critic():
-    agent = ebp_agent("ebp_ddpg", cvae_q_z="encoder")
+@pytest.mark.parametrize("reading", ["prior", "encoder"])
+def test_ebp_ddpg_uses_one_critic(reading):
+    agent = ebp_agent("ebp_ddpg", cvae_q_z=reading)
     assert len(agent.critic.heads) == 1
     batch = random_batch(1, 8, agent.obs_dim, agent.act_dim)
     rec, kl, h_q, _ = agent.cvae_losses(batch)
-    eps = agent.randn(8, agent.cvae.latent_dim)
-    recon, _, _, _ = agent.cvae(batch["obs"], batch["act"], eps)
-    torch.testing.assert_close(h_q, -agent.critic(batch["obs"], recon)[0].mean().reshape(1))
+    eps = agent.randn(8, agent.cvae.latent_dim)  # the seeded noise: every draw is this value
+    if reading == "encoder":
+        scored, _, _, _ = agent.cvae(batch["obs"], batch["act"], eps)    # the reconstruction
+    else:
+        scored = agent.cvae.decode(batch["obs"], eps.clamp(-0.5, 0.5))   # the anchor's path
+    torch.testing.assert_close(h_q, -agent.critic(batch["obs"], scored)[0].mean().reshape(1))
 
 
 # ---- short real runs through the training loop -----------------------------------------------

@@ -252,6 +252,16 @@ def test_readings_against_the_default_hand_computed(tmp_path):
     assert list(only["reference"]) == ["alt"] and list(only["variant"]) == ["lone"]
 
 
+def test_the_snapshot_labels_the_readings_as_the_mechanism_config_does(tmp_path):
+    from analysis.mechanism import config_labels
+
+    labels = config_labels()
+    assert labels["ebp"].startswith("EBP (H_Q on encoder z") and "ebp-zprior" in labels
+    (tmp_path / "c.yaml").write_text("variants:\n  a: {algo: td3, label: A}\n  b: {algo: td3}\n")
+    assert config_labels(tmp_path / "c.yaml") == {"a": "A"}
+    assert config_labels(tmp_path / "absent.yaml") == {}
+
+
 def test_snapshot_computes_the_qcvae_claims_from_real_runs(tmp_path):
     """Two committed full-budget runs (docs/ebp_mechanism/runs) -> the snapshot's claims table:
     one seed per task, so each interval is the point and the verdicts follow the signs."""

@@ -43,7 +43,7 @@ TABLE_KINDS = {
     "results_vs_paper": "our results beside the paper's (needs paper_results)",
     "runtime": "wall-clock, throughput and memory per variant (Table tab:consumer_time)",
     "mechanism": "EBP's Q-CVAE vs the actor, latent use, returns and cost (docs/ebp_mechanism.md)",
-    "mechanism_vs_default": "each EBP reading minus the default one (ebp), paired by seed",
+    "mechanism_vs_default": "each EBP reading minus the reference one (ebp), paired by seed",
 }
 FIGURE_KINDS = {
     "learning_curves": "one panel per task, one curve per variant",

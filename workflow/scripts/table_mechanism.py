@@ -1,6 +1,6 @@
 """rules table_mechanism / table_mechanism_vs_default (analysis.mechanism): EBP's Q-CVAE vs the
 actor per (task, variant), with intervals over seeds ({experiment}_mechanism.{md,tex,csv}), and
-each EBP reading minus the default one ({experiment}_mechanism_vs_default.{md,csv})."""
+each EBP reading minus the reference one ({experiment}_mechanism_vs_default.{md,csv})."""
 import sys
 
 sys.path.insert(0, snakemake.scriptdir)  # noqa: F821
