@@ -25,6 +25,7 @@ import pandas as pd
 
 from .claims import gap_of_means, interval, late_rows, mean_over_tasks
 from .io import read_bytes
+from .names import QCVAE_ALGOS
 from .tables import markdown_table
 
 CI_COLUMNS = ("q_gap", "q_gap_late", "anchor_beats_actor", "final_return")
@@ -284,7 +285,6 @@ def readings_comparison_table(diagnostics, tidy, out_prefix, labels=None, refere
 
 
 CLAIMS_FILE = Path(__file__).resolve().parents[1] / "tables" / "paper" / "claims.yaml"
-EBP_ALGOS = ("ebp", "ebp_ddpg")  # the algorithms with a Q-CVAE
 
 
 def qcvae_claims(diagnostics, tidy, out_prefix, reps=2000, seed=0, claims_file=CLAIMS_FILE,
@@ -370,7 +370,7 @@ def snapshot(results, out, reps=2000, seed=0, labels_from=MECHANISM_CONFIG):
         if experiment == "mechanism":   # the screening's budget is not the paper's protocol
             # the claims name variant 'ebp': each other EBP reading is judged in its place
             qcvae_claims(d, t, out / f"{experiment}_claims", reps=reps, seed=seed)
-            ebps = set(t.loc[t["algo"].isin(EBP_ALGOS), "variant"])
+            ebps = set(t.loc[t["algo"].isin(QCVAE_ALGOS), "variant"])
             for variant in (v for v in variants if v in ebps and v != "ebp"):
                 qcvae_claims(d, t, out / f"{experiment}_claims_{variant}", reps=reps, seed=seed,
                              variant=variant)

@@ -10,6 +10,9 @@ ALGO_ORDER = ["ddpg", "td3", "sac", "bac", "alh", "nnpg", "ebp_ddpg", "ebp"]
 DISPLAY_NAMES = {"ddpg": "DDPG", "td3": "TD3", "sac": "SAC", "bac": "BAC", "alh": "ALH",
                  "nnpg": "NNPG", "ebp_ddpg": "EBP(DDPG)", "ebp": "EBP"}
 
+# The algorithms with a Q-CVAE (the mechanism diagnostics, tables and figures).
+QCVAE_ALGOS = ("ebp", "ebp_ddpg")
+
 SUITE_ORDER = ["gym", "pybullet", "dmc"]
 SUITE_DISPLAY = {"gym": "Gym", "pybullet": "PyBullet", "dmc": "DMControl", "toy": "ToyEnv"}
 

@@ -245,7 +245,7 @@ rule figure_mechanism:
     params:
         prefix=output_prefix,
         kind="mechanism",
-        ebp_variants=[v for v, s in PLAN.variants.items() if s["algo"] in ("ebp", "ebp_ddpg")],
+        ebp_variants=[v for v, s in PLAN.variants.items() if s["algo"] in QCVAE_ALGOS],
         **FIGURE_PARAMS,
     log:
         f"{RESULTS}/logs/figures/{{experiment}}_mechanism.log",

@@ -19,6 +19,7 @@ if str(REPO) not in sys.path:
 import envs  # noqa: E402
 from algorithms import registry  # noqa: E402
 from analysis.io import split_bundle_path  # noqa: E402
+from analysis.names import QCVAE_ALGOS  # noqa: E402
 
 
 def _use_conda():
@@ -302,7 +303,7 @@ class Plan:
             for kind, what in (("mechanism" in figures, "figure 'mechanism'"),
                                ("mechanism" in tables, "table 'mechanism'"),
                                ("mechanism_vs_default" in tables, "table 'mechanism_vs_default'")):
-                if kind and not any(self.variants[v]["algo"] in ("ebp", "ebp_ddpg")
+                if kind and not any(self.variants[v]["algo"] in QCVAE_ALGOS
                                     for v in spec["variants"]):
                     config_error(f"{where}: {what} needs an ebp or ebp_ddpg variant")
             if "toy_profile" in figures and TOY not in spec["tasks"]:
@@ -310,7 +311,7 @@ class Plan:
             q_variant = spec.get("q_variant")
             if "q_values" in figures:
                 ebps = [v for v in spec["variants"]
-                        if self.variants[v]["algo"] in ("ebp", "ebp_ddpg")]
+                        if self.variants[v]["algo"] in QCVAE_ALGOS]
                 if q_variant is None:
                     if not ebps:
                         config_error(f"{where}: figure 'q_values' needs an ebp or ebp_ddpg variant")
