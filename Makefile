@@ -27,9 +27,13 @@ $(TRACKING): environment-tracking.lock $(STAMP)
 
 tracking: $(TRACKING)
 
-# the tests include tracking's (tests/test_tracking.py), so its packages too
+# pytest-xdist workers of `make test` (auto: one per core; 0 runs the suite in this process)
+TEST_WORKERS ?= auto
+
+# the tests include tracking's (tests/test_tracking.py), so its packages too. loadgroup: the
+# tests of one xdist_group (a shared module fixture, the checkout's own .snakemake) share a worker
 test: $(STAMP) $(TRACKING)
-	$(PY) -m pytest -q --durations=25
+	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadgroup --durations=25
 
 # after a killed Snakemake: its stale directory lock goes first (workflow/scripts/stale_lock.py),
 # and the profile's rerun-incomplete reruns its unfinished jobs, which resume from checkpoints

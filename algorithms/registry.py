@@ -1,9 +1,13 @@
 """The algorithm registry: name -> agent class, and each algorithm's hyperparameters with their
 paper defaults. The training loop's own settings (budget, evaluation, device) live in
 LOOP_HYPERPARAMS. The paper's hyperparameter table is generated from here."""
+import hashlib
 import importlib
+import json
 import math
 import re
+import sys
+from pathlib import Path
 
 ALGORITHMS = {
     "ddpg": "algorithms.ddpg:DDPG",
@@ -111,9 +115,81 @@ def display_name(algo: str) -> str:
     return getattr(cls, "DISPLAY_NAME", None) or cls.__name__
 
 
+# ------------------------------------------------------------- the built-ins' tables, cached
+# A built-in's HYPERPARAMS live in its module, and importing that imports torch (about 2 s a
+# process). The workflow's plan reads them at every snakemake start, and the table scripts in
+# their jobs, though neither trains. So the tables of all built-ins are cached as JSON in
+# algorithms/__pycache__, keyed by a hash of this package's sources: an edited algorithm file
+# changes the key, and the next reader imports the classes again. A module already imported
+# is read live (a test's monkeypatch, a plug-in subclass).
+PACKAGE = Path(__file__).resolve().parent
+_TABLES: dict = {}
+
+
+def _tables_cache_file() -> Path:
+    digest = hashlib.sha256()
+    for path in sorted(PACKAGE.glob("*.py")):
+        digest.update(path.name.encode() + b"\0" + path.read_bytes())
+    return PACKAGE / "__pycache__" / f"builtin_tables.{digest.hexdigest()[:20]}.json"
+
+
+def _live_tables(algo):
+    cls = agent_class(algo)
+    return cls.HYPERPARAMS, dict(getattr(cls, "FORMER_DEFAULTS", None) or {})
+
+
+def _decoded(table: dict) -> dict:
+    """JSON's lists back to the registry's tuples: (default, doc[, range or a set's tuple])."""
+    return {key: tuple(tuple(x) if isinstance(x, list) else x for x in entry)
+            for key, entry in table.items()}
+
+
+def _cached_tables() -> dict:
+    from algorithms.io import write_text_atomic
+
+    path = _tables_cache_file()
+    try:
+        data = json.loads(path.read_text())
+        return {a: (_decoded(t["HYPERPARAMS"]), t["FORMER_DEFAULTS"]) for a, t in data.items()}
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        pass  # absent, stale or damaged: read the classes and write it anew
+    tables = {a: _live_tables(a) for a in ALGORITHMS}
+    text = json.dumps({a: {"HYPERPARAMS": h, "FORMER_DEFAULTS": f}
+                       for a, (h, f) in tables.items()}, sort_keys=True)
+    try:
+        for old in path.parent.glob("builtin_tables.*.json"):
+            old.unlink(missing_ok=True)
+        write_text_atomic(path, text)
+    except OSError:
+        pass  # a read-only checkout: the classes are read again in the next process
+    return tables
+
+
+def builtin_tables(algo: str) -> tuple[dict, dict]:
+    """(HYPERPARAMS, FORMER_DEFAULTS) of a built-in algorithm."""
+    if ALGORITHMS[algo].split(":")[0] in sys.modules:
+        return _live_tables(algo)
+    if not _TABLES:
+        _TABLES.update(_cached_tables())
+    return _TABLES[algo]
+
+
+def _tables(algo: str) -> tuple[dict, dict]:
+    """(HYPERPARAMS, FORMER_DEFAULTS) of a built-in or a plug-in."""
+    if algo in ALGORITHMS:
+        return builtin_tables(algo)
+    cls = agent_class(algo)
+    return cls.HYPERPARAMS, getattr(cls, "FORMER_DEFAULTS", None) or {}
+
+
+def hyperparams(algo: str) -> dict:
+    """The algorithm's own HYPERPARAMS {key: (default, doc[, allowed values])}."""
+    return _tables(algo)[0]
+
+
 def defaults(algo: str) -> dict:
     """{key: (default, doc[, allowed values])} of the algorithm and the training loop."""
-    return {**agent_class(algo).HYPERPARAMS, **LOOP_HYPERPARAMS}
+    return {**hyperparams(algo), **LOOP_HYPERPARAMS}
 
 
 def as_recorded(algo: str, hyperparams: dict) -> dict:
@@ -122,8 +198,7 @@ def as_recorded(algo: str, hyperparams: dict) -> dict:
     switch existed, which is the switch's default; where a default changed later, the class's
     FORMER_DEFAULTS {key: value} gives that older behaviour instead. Other missing keys stay
     missing (comparisons fill them with today's defaults)."""
-    former = getattr(agent_class(algo), "FORMER_DEFAULTS", None) or {}
-    return {**former, **hyperparams}
+    return {**_tables(algo)[1], **hyperparams}
 
 
 # an integer key's values fit a 64-bit signed integer (torch, numpy and the JSON readers)

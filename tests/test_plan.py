@@ -1,6 +1,7 @@
 """The workflow's plan in-process (workflow/plan.py, docs/workflow.md): every bad config is
 refused with one line before any job (tests/test_workflow.py checks once, end to end, that the
 line reaches the user through Snakemake), and a small config expands into its runs."""
+import atexit
 import json
 import shutil
 import tempfile
@@ -98,9 +99,12 @@ BAD_CONFIGS = {
 }
 
 
-BAD_CLAIMS = Path(tempfile.gettempdir()) / "ebp-suite-bad-claims.yaml"
+# one folder per test process: pytest-xdist's workers (make test) must not write each other's files
+SCRATCH = Path(tempfile.mkdtemp(prefix="ebp-suite-plan-")).resolve()
+atexit.register(shutil.rmtree, SCRATCH, ignore_errors=True)
+BAD_CLAIMS = SCRATCH / "bad-claims.yaml"
 # bundles from elsewhere (docs/results.md), written by hand_bundles() before the bad configs run
-BUNDLES = Path(tempfile.gettempdir()).resolve() / "ebp-suite-wf-bundles"
+BUNDLES = SCRATCH / "bundles"
 HAND_RUN = "runs/ToyEnv/other/steps100-eval50/seed0"
 
 

@@ -749,7 +749,7 @@ class Plan:
 
     def _check_claims(self):
         """A malformed claims file stops the workflow in one line, before any job runs."""
-        from analysis.claims import ClaimsError, load_claims
+        from analysis.claims_file import ClaimsError, load_claims
 
         try:
             load_claims(self.claims_file, envs.SUITES)

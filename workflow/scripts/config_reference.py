@@ -237,12 +237,11 @@ def reference() -> str:
     text += ALGOS
     algos = list(registry.ALGORITHMS) + ["td3_layernorm:TD3LayerNorm"]
     for algo in algos:
-        cls = registry.agent_class(algo)
         where = (f"`examples/td3_layernorm.py`, in a config with `plugins: [examples]`"
                  if ":" in algo else f"`{registry.ALGORITHMS[algo].split(':')[0]}`")
         text += (f"\n### {registry.display_name(algo)} (`algo: {algo}`; {where})\n\n"
                  "| key | default | allowed | what |\n|---|---|---|---|\n"
-                 + table(hyperparameter_rows(cls.HYPERPARAMS)))
+                 + table(hyperparameter_rows(registry.hyperparams(algo))))
     return text
 
 

@@ -16,7 +16,7 @@ protocol = {key: registry.LOOP_HYPERPARAMS[key] for key in PROTOCOL}
 p = snakemake.params  # noqa: F821
 sys.path[:0] = [path for path in p.plugin_paths if path not in sys.path]
 algos = list(registry.ALGORITHMS) + list(p.plugins)  # the eight and the config's plug-ins
-defaults = {algo: {**registry.agent_class(algo).HYPERPARAMS, **protocol} for algo in algos}
+defaults = {algo: {**registry.hyperparams(algo), **protocol} for algo in algos}
 labels = {**{a: registry.display_name(a) for a in algos}, **dict(p.labels)}
 hyperparameter_table(defaults, snakemake.params.prefix, labels=labels)  # noqa: F821
 log.info("hyperparameters of %s", ", ".join(defaults))
