@@ -15,8 +15,18 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import functools
+
 import numpy as np
-from scipy import stats as st
+
+
+@functools.cache
+def _st():
+    """scipy.stats, imported on first use: it costs about a second per process, and most of the
+    workflow's table scripts import this module (through analysis.tables) without calling it."""
+    from scipy import stats
+
+    return stats
 
 CONFIDENCE = 0.95
 
@@ -37,7 +47,7 @@ class Interval:
         """Two-sided p of H0: the statistic equals threshold (t with self.df)."""
         if not np.isfinite(self.se) or self.se == 0:
             return 0.0 if self.estimate != threshold else 1.0
-        return float(2 * st.t.sf(abs(self.estimate - threshold) / self.se, self.df))
+        return float(2 * _st().t.sf(abs(self.estimate - threshold) / self.se, self.df))
 
 
 def _components_interval(estimate, components, n, method, confidence=CONFIDENCE):
@@ -51,7 +61,7 @@ def _components_interval(estimate, components, n, method, confidence=CONFIDENCE)
     if total == 0:   # every seed equal: no spread to estimate
         return Interval(estimate, estimate, estimate, 0.0, np.inf, n, method)
     df = total ** 2 / np.sum(var ** 2 / dfs)
-    half = st.t.ppf(0.5 + confidence / 2, df) * np.sqrt(total)
+    half = _st().t.ppf(0.5 + confidence / 2, df) * np.sqrt(total)
     return Interval(estimate, estimate - half, estimate + half, float(np.sqrt(total)),
                     float(df), n, method)
 
@@ -128,7 +138,7 @@ def welch_from_stats(mean1, std1, n1, mean2, std2, n2):
     v1, v2 = std1 ** 2 / n1, std2 ** 2 / n2
     t = (mean1 - mean2) / np.sqrt(v1 + v2)
     df = (v1 + v2) ** 2 / (v1 ** 2 / (n1 - 1) + v2 ** 2 / (n2 - 1))
-    return float(t), float(2 * st.t.sf(abs(t), df)), float(df)
+    return float(t), float(2 * _st().t.sf(abs(t), df)), float(df)
 
 
 def welch_against_stats(values, mean, std, n):
@@ -155,8 +165,8 @@ def t_power(effect, n, alpha=0.05, two_sample=True):
     group (two_sample) or n in all (one sample), from the noncentral t."""
     df = 2 * n - 2 if two_sample else n - 1
     nc = abs(effect) * np.sqrt(n / 2 if two_sample else n)
-    crit = st.t.ppf(1 - alpha / 2, df)
-    return float(st.nct.sf(crit, df, nc) + st.nct.cdf(-crit, df, nc))
+    crit = _st().t.ppf(1 - alpha / 2, df)
+    return float(_st().nct.sf(crit, df, nc) + _st().nct.cdf(-crit, df, nc))
 
 
 def seeds_for_power(effect, power=0.8, alpha=0.05, two_sample=True, most=100_000):
