@@ -531,13 +531,13 @@ def evaluate_claim(claim: Claim, inputs: Inputs, reps=2000, seed=0, min_seeds=MI
     short = [r for r in results if r["interval"].n < r["need"]]
     if decision == "inconclusive" and short:
         low_n = min(short, key=lambda r: r["interval"].n)
-        verdict = f"inconclusive ({_seeds(low_n['interval'].n)} < {low_n['need']})"
+        verdict = f"inconclusive ({seeds_text(low_n['interval'].n)} < {low_n['need']})"
     horizon = _horizon(claim)
     if step is not None and horizon is not None and step < horizon:
         verdict += f" at {step_label(step)} (paper: {step_label(horizon)})"
     detail = "; ".join(
         f"{r['a']}{' vs ' + r['b'] if r['b'] else ''} on {'/'.join(r['tasks'])}: "
-        f"{interval_text(r['interval'])}, n={_seeds(r['interval'].n)} (minimum {r['need']}), "
+        f"{interval_text(r['interval'])}, n={seeds_text(r['interval'].n)} (minimum {r['need']}), "
         + (f"Holm p={r['p_holm']:.2g}, " if len(results) > 1 else f"p={r['p_holm']:.2g}, ")
         + r["verdict"] for r in results)
     if len(results) > 1:
@@ -551,7 +551,8 @@ def evaluate_claim(claim: Claim, inputs: Inputs, reps=2000, seed=0, min_seeds=MI
     return out
 
 
-def _seeds(n):
+def seeds_text(n) -> str:
+    """'1 seed', '3 seeds': the one way a verdict names its seed count."""
     return f"{n} seed{'s' if n != 1 else ''}"
 
 
@@ -580,7 +581,7 @@ def _partial_evidence(claim, inputs, step, reps, seed):
             if result:
                 iv = result[0]
                 texts.append(f"{a}{' vs ' + b if b else ''} on {'/'.join(group)} only: "
-                             f"{interval_text(iv)}, n={_seeds(iv.n)}")
+                             f"{interval_text(iv)}, n={seeds_text(iv.n)}")
     return "; ".join(texts)
 
 

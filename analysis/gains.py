@@ -31,7 +31,7 @@ import pandas as pd
 from scipy import stats as st
 
 from . import stats
-from .claims import required_seeds
+from .claims import required_seeds, seeds_text
 from .tables import load_paper_results, markdown_table
 
 PAPER_N = 10  # the paper's seeds per cell (its results table: mean and std over 10 runs)
@@ -196,7 +196,7 @@ def _paper_verdict(row, min_seeds) -> str:
     if not np.isfinite(row["paper_mean"]):
         return "no paper cell"
     if row["ours_n"] < min_seeds:
-        return f"inconclusive ({row['ours_n']} seeds < {min_seeds})"
+        return f"inconclusive ({seeds_text(row['ours_n'])} < {min_seeds})"
     if row["holm_p"] <= 0.05:
         return "ours higher" if row["ours_mean"] > row["paper_mean"] else "ours lower"
     return "consistent"
@@ -223,7 +223,7 @@ def gain_three_ways(tidy, paper, tasks, step, target="ebp", baseline="td3",
                          "gain": iv.estimate, "low": iv.low, "high": iv.high, "n": iv.n,
                          "method": iv.method, "cells": method_cells,
                          "evidence": "enough" if iv.n >= need else
-                         f"too few seeds ({iv.n} < {need} for {len(used)} tasks)"})
+                         f"too few seeds ({seeds_text(iv.n)} < {need} for {len(used)} tasks)"})
 
     a, b, c = [], [], []
     used_a, used_b, used_c = [], [], []
@@ -291,7 +291,7 @@ def target_above_baseline(tidy, tasks, step, target="ebp", baseline="td3", min_s
         if n == 0:
             row["verdict"] = "not run"
         elif n < need:
-            row["verdict"] = f"inconclusive ({n} seeds < {need})"
+            row["verdict"] = f"inconclusive ({seeds_text(n)} < {need})"
         elif row["low"] > 0:
             row["verdict"] = "supported"
         elif row["high"] < 0:

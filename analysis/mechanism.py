@@ -24,7 +24,7 @@ import numpy as np
 import pandas as pd
 
 from . import stats
-from .claims import MIN_SEEDS, late_rows, required_seeds
+from .claims import MIN_SEEDS, late_rows, required_seeds, seeds_text
 from .io import read_bytes
 from .names import QCVAE_ALGOS
 from .tables import markdown_table
@@ -136,7 +136,7 @@ def _inconclusive(seeds, needs):
     short = [(label, need) for label, need in needs if seeds < need]
     if not short:
         return ""
-    parts = [f"{label + ': ' if label else ''}{seeds} seed{'s' * (seeds != 1)} < {need}"
+    parts = [f"{label + ': ' if label else ''}{seeds_text(seeds)} < {need}"
              for label, need in short]
     return " inconclusive (" + "; ".join(parts) + ")"
 

@@ -83,6 +83,7 @@ def test_baseline_against_the_paper_is_welch_from_summaries_with_holm():
     ([300, 350, 250, 320, 310], "contradicted"),
     ([700, 500, 900, 600, 800], "inconclusive (interval contains 0)"),
     ([2300, 2400, 2200], "inconclusive (3 seeds < 5)"),
+    ([2300], "inconclusive (1 seed < 5)"),
 ])
 def test_ebp_above_td3_per_task(ebp, verdict):
     td3 = [663, 605, 700, 640, 690]
