@@ -155,7 +155,7 @@ def _cached_tables() -> dict:
         pass  # absent, stale or damaged: read the classes and write it anew
     tables = {a: _live_tables(a) for a in ALGORITHMS}
     text = json.dumps({a: {"HYPERPARAMS": h, "FORMER_DEFAULTS": f}
-                       for a, (h, f) in tables.items()}, sort_keys=True)
+                       for a, (h, f) in tables.items()})  # in the classes' order: docs follow it
     try:
         for old in path.parent.glob("builtin_tables.*.json"):
             old.unlink(missing_ok=True)

@@ -30,6 +30,7 @@ def test_the_cache_holds_the_classes_tables_with_their_types(tmp_path, monkeypat
     for algo in registry.ALGORITHMS:
         live = registry._live_tables(algo)
         assert written[algo] == read[algo] == live, algo
+        assert list(read[algo][0]) == list(live[0]), algo  # the order the docs list them in
         for key, entry in live[0].items():  # 1 and 1.0, True and 1 compare equal: types too
             assert [type(x) for x in read[algo][0][key]] == [type(x) for x in entry], (algo, key)
 
