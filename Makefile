@@ -30,10 +30,11 @@ tracking: $(TRACKING)
 # pytest-xdist workers of `make test` (auto: one per core; 0 runs the suite in this process)
 TEST_WORKERS ?= auto
 
-# the tests include tracking's (tests/test_tracking.py), so its packages too. loadgroup: the
-# tests of one xdist_group (a shared module fixture, the checkout's own .snakemake) share a worker
+# the tests include tracking's (tests/test_tracking.py), so its packages too. loadfile: a test
+# file runs whole on one worker, so a module fixture (a trained grid) is made once; loadgroup's
+# xdist_group marks do nothing under pytest 9.2 (xdist 3.8 renames item._nodeid, 9.2 reads _id)
 test: $(STAMP) $(TRACKING)
-	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadgroup --durations=25
+	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadfile --durations=25
 
 # after a killed Snakemake: its stale directory lock goes first (workflow/scripts/stale_lock.py),
 # and the profile's rerun-incomplete reruns its unfinished jobs, which resume from checkpoints

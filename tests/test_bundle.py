@@ -20,8 +20,6 @@ from analysis.tidy import load_diagnostics, load_runs
 
 ROOT = Path(__file__).resolve().parents[1]
 TAG = "steps120-eval60-start50"
-# one pytest-xdist worker runs the module, so the trained results (module fixture) are made once
-pytestmark = pytest.mark.xdist_group("bundle")
 SETTINGS = {"hidden": 16, "batch_size": 8, "eval_episodes": 1, "eval_every": 60,
             "start_steps": 50}
 

@@ -4,7 +4,6 @@ import shlex
 import subprocess
 import sys
 
-import pytest
 import yaml
 
 from tests.test_workflow import ENV, PROFILE_NOTICE, ROOT, SNAKEMAKE, job_counts, snakemake
@@ -41,7 +40,6 @@ def printed_dry_runs():
             if line.startswith(".venv/bin/snakemake -n ")]
 
 
-@pytest.mark.xdist_group("checkout_snakemake")  # runs in the checkout: one at a time
 def test_each_example_config_dry_runs_exactly_as_printed():
     lines = printed_dry_runs()
     assert [shlex.split(x)[-1] for x in lines] == ["config/examples/laptop_two_variants.yaml",

@@ -13,8 +13,6 @@ import yaml
 from tests.test_workflow import job_counts, snakemake
 
 ROOT = Path(__file__).resolve().parents[1]
-# one pytest-xdist worker runs the module, so the trained grid (module fixture) is made once
-pytestmark = pytest.mark.xdist_group("results_workflow")
 CONFIG = {
     "analysis": {"target": "td3", "poi_reps": 50, "aggregate_reps": 50, "profile_reps": 50},
     "variants": {"td3": {"algo": "td3"}, "ddpg": {"algo": "ddpg"},

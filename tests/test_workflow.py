@@ -190,7 +190,6 @@ def test_smoke_dag_groups_seeds(tmp_path):
 
 # --------------------------------------------------------------------------- lint, files
 @pytest.mark.slow
-@pytest.mark.xdist_group("checkout_snakemake")  # runs in the checkout: one at a time
 def test_lint_is_clean(tmp_path):
     result = snakemake("--lint", workdir=ROOT)
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
