@@ -296,6 +296,41 @@ def test_a_finished_run_with_other_settings_stops_the_plan(tmp_path):
     plan_of(minimal_config(), tmp_path, audit_records=False)  # a job's parse does not read it
 
 
+def test_the_audit_reads_a_run_as_it_ran(tmp_path):
+    """The cases of a finished run's record against the config, in-process (tests/test_workflow.py
+    runs the first through Snakemake): its own value stated is the same run, a default changed
+    since the run needs the run's value in the config, a key the run predates is its default,
+    and a train.set key, which is not in the run's path, is compared too."""
+    plan = plan_of(minimal_config(), tmp_path)
+    seed_dir = Path(plan.seed_dirs[("HalfCheetah-v5", "td3", "steps100-eval50", 0)])
+    seed_dir.mkdir(parents=True)
+
+    def record(**hyperparams):
+        (seed_dir / "run.json").write_text(json.dumps(
+            {"algo": "td3", "status": "finished", "hyperparams": {"eval_every": 50, **hyperparams}}))
+
+    def plan_with(variant_set, train_set=None):
+        cfg = minimal_config()
+        cfg["variants"]["td3"]["set"] = variant_set
+        if train_set:
+            cfg["train"] = {"set": train_set}
+        return plan_of(cfg, tmp_path)
+
+    record(tau=0.005, policy_noise=0.2)
+    with pytest.raises(PlanError, match=r"variant 'td3' asks now: 'tau' is 0.005 there, 0.01 "):
+        plan_with({"tau": 0.01})
+    plan_with({"tau": 0.005})  # its value stated: the same run, accepted
+    record(tau=0.01, policy_noise=0.2)  # a default changed since the run
+    with pytest.raises(PlanError, match=r"'tau' is 0.01 there, 0.005 here"):
+        plan_with({})
+    plan_with({"tau": 0.01})
+    record(tau=0.005)  # a run from before policy_noise was recorded: its default then
+    plan_with({})
+    record(tau=0.005, eval_episodes=1)
+    with pytest.raises(PlanError, match=r"'eval_episodes' is 1 there, 2 here"):
+        plan_with({}, train_set={"eval_episodes": 2})
+
+
 def test_a_run_taken_from_a_bundle_trains_nothing_and_writes_nothing(tmp_path):
     """The hand-written bundle's run (variant 'other', td3 on ToyEnv, seed 0) is the plan's:
     no train job, and no stage marker (the marker is a train job's input)."""

@@ -356,10 +356,7 @@ def test_a_finished_run_made_with_other_settings_stops_the_plan_and_is_kept(tmp_
     """A variant's `set` edited (or a default changed) after its run finished: Snakemake would
     take the old outputs as done and table them under settings they were not made with. The
     plan stops in one line naming the run and the setting, before any job, and leaves the run's
-    files as they were; stating the run's own value (here the default) is accepted, and so is
-    a run.json from before a switch existed (the key missing: its default)."""
-    import json
-
+    files as they were; stating the run's own value (here the default) is accepted."""
     steps, sets = 300, {"hidden": 16, "batch_size": 8, "eval_episodes": 1}
     config, workdir, group = toy_td3_study(tmp_path, steps, 150, [0], {"set": sets})
     target = f"results/runs/ToyEnv/td3/steps{steps}-eval150-start50/seed0/run.json"
@@ -386,34 +383,8 @@ def test_a_finished_run_made_with_other_settings_stops_the_plan_and_is_kept(tmp_
     stated = plan_with({"tau": 0.005})  # the run's value, stated: the same run
     assert stated.returncode == 0, stated.stderr[-2000:]
     assert "train" not in job_counts(stated.stdout)
-
-    # a default changed since the run (its record says 0.01): the plan stops while the config
-    # leaves the key at today's default, and takes the run as it is once the config names the
-    # run's value, although the train command (its `--set`) then differs from the one that
-    # made it: no params trigger (profiles/default) deletes and retrains it
-    record = json.loads(files["run.json"])
-    record["hyperparams"]["tau"] = 0.01
-    (seed_dir / "run.json").write_text(json.dumps(record))
-    assert plan_with({}).returncode != 0
-    kept = plan_with({"tau": 0.01})
-    assert kept.returncode == 0, kept.stderr[-2000:]
-    assert "train" not in job_counts(kept.stdout)
-
-    # a key the run predates is its default then
-    del record["hyperparams"]["policy_noise"]
-    record["hyperparams"]["tau"] = 0.005
-    (seed_dir / "run.json").write_text(json.dumps(record))
-    older = plan_with({})
-    assert older.returncode == 0, older.stderr[-2000:]
-    assert "train" not in job_counts(older.stdout)
-
-    # a train.set key (not in the run's path) is compared too
-    cfg = yaml.safe_load(config.read_text())
-    cfg["train"]["set"]["eval_episodes"] = 2
-    config.write_text(yaml.safe_dump(cfg))
-    episodes = snakemake(target, "-n", f"--configfile={config}", workdir=workdir)
-    assert episodes.returncode != 0, episodes.stderr
-    assert "'eval_episodes' is 1 there, 2 here" in episodes.stderr, episodes.stderr
+    # a default changed since the run, a key the run predates, train.set keys: in-process
+    # (tests/test_plan.py, test_the_audit_reads_a_run_as_it_ran)
 
 
 @pytest.mark.slow
