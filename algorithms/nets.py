@@ -5,6 +5,7 @@ A member's weights live in slice [j] of every parameter, its data in slice [j] o
 and every loss is summed over members of per-member means, so members never interact.
 """
 import math
+import sys
 
 import torch
 from torch import nn
@@ -135,8 +136,12 @@ class FusedAdam(torch.optim.Adam):
     of Optimizer.step (state look-ups, grouping by device, profiler hooks). It calls the private
     torch APIs torch._fused_adam_ and torch._foreach_add_, for a measured gain of 1.5-3.8 % per
     TD3 update (N = 1, hidden 256, one CPU thread, against torch's own fused step: 5.46 against
-    5.54 ms in studies/performance/measured/n1_overhead.txt; the range in studies/performance/README.md). The first step, a step with a missing gradient,
-    several parameter groups or a freshly loaded state go through torch's own step()."""
+    5.54 ms in studies/performance/measured/n1_overhead.txt; the range in studies/performance/README.md). The first step creates
+    torch's own lazy state (Adam._init_group with fused=True: a float32 zero `step` on the
+    parameter's device, zero moments) and takes the direct path too, since torch's step()
+    imports torch._dynamo (about 2 s of a process's start: studies/performance/README.md, "Process
+    start"); a step with a missing gradient or several parameter groups goes through torch's
+    own step()."""
 
     def __init__(self, params, lr):
         super().__init__(params, lr=lr, fused=True)
@@ -156,6 +161,8 @@ class FusedAdam(torch.optim.Adam):
     @torch.no_grad()
     def step(self, closure=None):
         lists = self._lists
+        if lists is None and closure is None:
+            lists = self._lists = self._cache(first_step=True)
         if (closure is not None or lists is None
                 or any(p.grad is None for p in lists[0])):
             loss = super().step(closure)
@@ -171,20 +178,47 @@ class FusedAdam(torch.optim.Adam):
                            maximize=group["maximize"])
         return None
 
-    def _cache(self):
+    def _cache(self, first_step=False):
         """The direct path's lists, when it applies: one group, plain Adam, every parameter
-        with a state on one device and dtype (what a fused call takes)."""
+        with a state on one device and dtype (what a fused call takes). first_step: a
+        parameter without state gets torch's initial one, when every parameter has a gradient
+        (as Adam._init_group makes it)."""
         if len(self.param_groups) != 1:
             return None
         group = self.param_groups[0]
         params = group["params"]
         if (group["amsgrad"] or group["differentiable"] or group.get("decoupled_weight_decay")
-                or torch.is_tensor(group["lr"]) or any(p not in self.state for p in params)
-                or len({(p.device, p.dtype) for p in params}) != 1):
+                or torch.is_tensor(group["lr"]) or len({(p.device, p.dtype) for p in params}) != 1):
+            return None
+        if first_step and all(p.grad is not None for p in params):
+            for p in params:
+                if not self.state[p]:
+                    self.state[p].update(
+                        step=torch.zeros((), dtype=torch.float32, device=p.device),
+                        exp_avg=torch.zeros_like(p, memory_format=torch.preserve_format),
+                        exp_avg_sq=torch.zeros_like(p, memory_format=torch.preserve_format))
+        if any(not self.state.get(p) for p in params):
             return None
         state = [self.state[p] for p in params]
         return (list(params), [s["exp_avg"] for s in state], [s["exp_avg_sq"] for s in state],
                 [s["step"] for s in state])
+
+
+def _optimizer_methods_eager():
+    """torch.optim.Optimizer wraps add_param_group (which __init__ calls), state_dict,
+    load_state_dict and zero_grad in torch._disable_dynamo, which imports torch._dynamo on the
+    first call only to keep these methods out of torch.compile graphs: about 2 s of every
+    training process's start (studies/performance/README.md, "Process start"). No optimizer is
+    compiled in the suite, and in eager mode the disabled form and the function are one call,
+    so each wrapper is handed its own function as the disabled form through the private
+    attribute torch._compile caches it in (a torch without that attribute ignores it). Only
+    while torch._dynamo is not loaded: once it is, nothing is saved and torch's own stands."""
+    if "torch._dynamo" in sys.modules:
+        return
+    for name in ("add_param_group", "state_dict", "load_state_dict", "zero_grad"):
+        function = getattr(getattr(torch.optim.Optimizer, name), "__wrapped__", None)
+        if function is not None and getattr(function, "__dynamo_disable", None) is None:
+            setattr(function, "__dynamo_disable", function)
 
 
 def adam(params, lr):
@@ -195,6 +229,7 @@ def adam(params, lr):
     implementation. On one CPU thread the fused step costs about half of foreach's
     (studies/performance/overhead_ablation.py)."""
     params = list(params)
+    _optimizer_methods_eager()
     if hasattr(torch, "_fused_adam_"):
         try:
             return FusedAdam(params, lr)
