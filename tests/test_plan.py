@@ -57,6 +57,9 @@ BAD_CONFIGS = {
     "unknown figure": (
         _set(["experiments", "e", "figures"], ["learning_curvs"]),
         "experiment 'e': unknown figure 'learning_curvs'; known figures:"),
+    "a stage that is no multiple of eval_every": (
+        _set(["experiments", "e", "until"], 70),
+        "experiment 'e': bad stage until: 70: a pause must be a multiple of eval_every (50)"),
     "unknown table": (
         _set(["experiments", "e", "tables"], ["result"]),
         "experiment 'e': unknown table 'result'; known tables: results,"),

@@ -200,8 +200,7 @@ def test_the_workflow_pauses_at_until_and_a_longer_config_continues_the_same_fol
     assert record(run, 0)["status"] == "paused" and record(run, 0)["steps_done"] == 120
     again = snakemake("tables", "-n", "--quiet", "rules", config("staged", 120), workdir=workdir)
     assert "train" not in job_counts(again.stdout), again.stdout
-    bad = snakemake("tables", "-n", config("odd", 100), workdir=workdir)
-    assert bad.returncode != 0 and "until: 100" in bad.stderr and "multiple" in bad.stderr
+    # a stage off the cadence is refused by the plan: tests/test_plan.py (bad configs)
     full = snakemake("tables", "--cores", "1", config("full"), workdir=workdir)
     assert full.returncode == 0, full.stderr[-2000:]
     done = record(run, 0)
