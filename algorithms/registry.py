@@ -176,10 +176,7 @@ def builtin_tables(algo: str) -> tuple[dict, dict]:
 
 def _tables(algo: str) -> tuple[dict, dict]:
     """(HYPERPARAMS, FORMER_DEFAULTS) of a built-in or a plug-in."""
-    if algo in ALGORITHMS:
-        return builtin_tables(algo)
-    cls = agent_class(algo)
-    return cls.HYPERPARAMS, getattr(cls, "FORMER_DEFAULTS", None) or {}
+    return builtin_tables(algo) if algo in ALGORITHMS else _live_tables(algo)
 
 
 def hyperparams(algo: str) -> dict:
