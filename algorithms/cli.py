@@ -1,6 +1,7 @@
 """The training command line, `python -m algorithms.train` (docs/design.md, docs/checkpoint.md):
 arguments checked before any work starts, then algorithms.train.train, and every way it can
-end as one line and a documented exit code."""
+end as one line and a documented exit code. The checks import no torch, so a bad command
+answers in a quarter of a second, not the two a torch import costs; the trainer comes after."""
 import argparse
 import errno
 import os
@@ -8,12 +9,12 @@ import signal
 import sys
 
 import envs
-from algorithms import checkpoint, registry, tracking
-from algorithms.checkpoint import CheckpointError
+from algorithms import registry, tracking
 from algorithms.run_guard import FinishedRunConflict, RunFolderBusy
-from algorithms.train import (EXIT_CHECKPOINT, EXIT_DIVERGED, TrainingDiverged, stage_error,
-                              TrainingInterrupted, train)
+from algorithms.stages import stage_error
 
+EXIT_DIVERGED = 3   # a NaN / inf in a loss or a parameter; run.json status "diverged"
+EXIT_CHECKPOINT = 4  # the checkpoint in DIR/checkpoint is unusable (corrupt, another config)
 EXIT_REFUSED = 5    # another process holds the folder, or it holds another finished run
 EXIT_OS_ERROR = 6   # the operating system refused a write (a file as --out, read-only, full disk)
 
@@ -121,6 +122,10 @@ def main(argv=None):
         track = tracking.check(args.track)
     except (registry.ConfigError, ValueError) as error:
         sys.exit(f"error: {error}")
+    from algorithms import checkpoint  # torch, only once the command is known to be good
+    from algorithms.checkpoint import CheckpointError, TrainingDiverged
+    from algorithms.train import TrainingInterrupted, train
+
     checkpoint.TRUST_PICKLED = args.trust_old_checkpoint
     try:
         train(args.algo, args.task, args.seed, hp, args.out, args.device, args.threads,

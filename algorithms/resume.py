@@ -1,4 +1,5 @@
-"""Stop and go on: the stages a run may pause at, the checkpoint a run resumes from, and what a
+"""Stop and go on: the checkpoint a run resumes from (the stages it may pause at: algorithms/
+stages.py), and what a
 checkpoint of the training loop holds and how it is put back (docs/checkpoint.md). The loop
 itself (algorithms/train.py) calls open_checkpoint() before it starts, snapshot() at a
 checkpoint and restore() to go on; the files and their format are algorithms/checkpoint.py's.
@@ -16,19 +17,6 @@ from algorithms.checkpoint import CheckpointError, CheckpointStore, TrainingDive
 from algorithms.io import git_commit
 from algorithms.outputs import SeedOutput
 from algorithms.run_identity import config_difference
-
-
-def stage_error(until, hp):
-    """Why `until` is not a stage this run may pause at, or None. A stage is a multiple of
-    eval_every and diag_every (so its evaluation and diagnostics rows are the straight run's),
-    at most the budget; the budget itself is no pause."""
-    steps = hp["steps"]
-    if isinstance(until, bool) or not isinstance(until, int) or not 1 <= until <= steps:
-        return f"bad stage --until {until}: must be an integer in [1, steps = {steps}]"
-    if until < steps and (until % hp["eval_every"] or until % hp["diag_every"]):
-        return (f"bad stage --until {until}: a pause must be a multiple of eval_every "
-                f"({hp['eval_every']}) and diag_every ({hp['diag_every']}), or the budget {steps}")
-    return None
 
 
 def paused_state(out, seeds, stage, same_config):

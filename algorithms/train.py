@@ -12,8 +12,16 @@ Preemption: the loop checkpoints every checkpoint_every steps and, on SIGTERM / 
 next step boundary (then exits 143 / 130) into DIR/checkpoint/seed{S}/ (one folder per seed
 group); rerunning the same command resumes from it, bit-identically on CPU. A NaN or inf in a loss stops the run as "diverged"
 (exit 3). See docs/checkpoint.md for what is saved, the guarantees and the exit codes; what a
-checkpoint holds, the stages and the resume are algorithms/resume.py, so this file is the loop.
+checkpoint holds and the resume are algorithms/resume.py, the stages algorithms/stages.py, so
+this file is the loop.
 """
+if __name__ == "__main__":  # `python -m algorithms.train`: the command line, algorithms/cli.py,
+    # which checks the command before anything imports torch (a bad one answers in 0.25 s, not 2)
+    import sys
+
+    from algorithms.cli import main
+    sys.exit(main())
+
 import contextlib
 import ctypes
 import errno
@@ -37,16 +45,14 @@ from algorithms.io import git_commit
 from algorithms.outputs import DiagnosticsMeter, SeedOutput, write_value_profile
 from algorithms.progress import Progress
 from algorithms.replay import ReplayBuffer
-from algorithms.resume import (open_checkpoint, paused_state, restore, snapshot,  # noqa: F401
-                               stage_error)  # stage_error: re-exported for the CLI and the plan
+from algorithms.resume import open_checkpoint, paused_state, restore, snapshot  # noqa: F401
 from algorithms.run_identity import config_difference, run_config, seed_config  # noqa: F401 (re-exported)
 from algorithms.run_guard import RunLock, finished_state, seed_lock_name
+from algorithms.stages import stage_error
 
 PACKAGES = ("torch", "numpy", "gymnasium", "mujoco", "box2d", "pybullet", "pybullet_envs_gymnasium",
             "dm_control")
 EVAL_SEED_OFFSET = 100  # sfujim/TD3: the evaluation env is seeded seed + 100
-EXIT_DIVERGED = 3     # a NaN / inf in a loss or a parameter; run.json status "diverged"
-EXIT_CHECKPOINT = 4   # the checkpoint in DIR/checkpoint is unusable (corrupt, another config)
 # hyperparameters that may differ between a checkpoint and the run resuming it
 
 
@@ -563,7 +569,3 @@ class _Run:
             self.progress.close()
         raise TrainingDiverged(message, info)
 
-
-if __name__ == "__main__":  # `python -m algorithms.train`: the command line, algorithms/cli.py
-    from algorithms.cli import main
-    main()

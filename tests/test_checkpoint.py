@@ -18,6 +18,7 @@ from algorithms import checkpoint as ckpt
 from algorithms import registry
 from algorithms import train as train_module
 from algorithms.checkpoint import CheckpointError
+from algorithms import cli
 from algorithms.cli import main
 from algorithms.replay import ReplayBuffer
 from algorithms.train import TrainingDiverged, TrainingInterrupted, train
@@ -232,7 +233,7 @@ def test_cli_refuses_a_corrupt_checkpoint_and_fresh_starts_over(tmp_path, capsys
                                       {"hidden": 16, "batch_size": 8, **LOOP_SETS}.items()]]
     with pytest.raises(SystemExit) as code:
         main(args)
-    assert code.value.code == train_module.EXIT_CHECKPOINT
+    assert code.value.code == cli.EXIT_CHECKPOINT
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "corrupt" in err[0] and "--fresh" in err[0]
     main(args + ["--restart-if-unusable"])  # explicit: discard it with a warning, start over
@@ -305,7 +306,7 @@ def test_a_nan_in_a_loss_stops_the_run_as_diverged(tmp_path, capsys):
                                        "debug_nan_at_step": 450}.items()]]
     with pytest.raises(SystemExit) as code:
         main(args)
-    assert code.value.code == train_module.EXIT_DIVERGED
+    assert code.value.code == cli.EXIT_DIVERGED
     assert "diverged at step 500" in capsys.readouterr().err
     with pytest.raises(SystemExit) as code:
         main(args + ["--diverged-ok"])
@@ -585,7 +586,7 @@ def test_an_old_pickled_checkpoint_is_refused_unless_trusted_then_upgraded(tmp_p
     with pytest.raises(SystemExit) as code:
         main(args)
     err = capsys.readouterr().err.strip().splitlines()
-    assert code.value.code == train_module.EXIT_CHECKPOINT and len(err) == 1
+    assert code.value.code == cli.EXIT_CHECKPOINT and len(err) == 1
     assert all(word in err[0] for word in ("pickled format", "--fresh", "--trust-old-checkpoint"))
     main(args + ["--trust-old-checkpoint"])  # loaded once ...
     assert_same_results(ref, out, [0])
@@ -708,7 +709,7 @@ def test_a_plugin_whose_state_dict_is_not_data_is_refused_before_training(tmp_pa
     with pytest.raises(SystemExit) as code:
         main(["--algo", "keeps_object:KeepsAnObject", *TOY_ARGS[2:], "--out", str(out)])
     err = capsys.readouterr().err.strip().splitlines()
-    assert code.value.code == train_module.EXIT_CHECKPOINT and len(err) == 1
+    assert code.value.code == cli.EXIT_CHECKPOINT and len(err) == 1
     assert "plug-in keeps_object:KeepsAnObject" in err[0] and "docs/own_algorithm.md" in err[0]
     assert "state_dict()['schedule']: a Schedule is not data" in err[0]
     assert not (out / "seed0").exists()
@@ -733,7 +734,7 @@ def resume_refused(out):
     done = subprocess.run([sys.executable, "-m", "algorithms.train", *TOY_ARGS, "--out",
                            str(out)], cwd=REPO, capture_output=True, text=True, timeout=120)
     err = done.stderr.strip().splitlines()
-    assert done.returncode == train_module.EXIT_CHECKPOINT and len(err) == 1, done.stderr
+    assert done.returncode == cli.EXIT_CHECKPOINT and len(err) == 1, done.stderr
     return err[0]
 
 

@@ -112,7 +112,7 @@ def test_a_partial_checkpoint_is_refused(tmp_path, capsys):
               callback=lambda step: step == 150 and os.kill(os.getpid(), signal.SIGTERM))
     (ckpt.group_folder(tmp_path, [0]) / "ckpt-000000000150.json").unlink()  # the record is lost
     code, err = run_cli(args(tmp_path, steps=400), capsys)
-    assert code == train_module.EXIT_CHECKPOINT and len(err) == 1
+    assert code == cli.EXIT_CHECKPOINT and len(err) == 1
     assert "partial checkpoint" in err[0] and "ckpt-000000000150.pt" in err[0]
     assert (ckpt.group_folder(tmp_path, [0]) / "ckpt-000000000150.pt").is_file()  # not discarded
 

@@ -17,6 +17,7 @@ from algorithms import tracking
 from algorithms.run_guard import RunLock, seed_lock_name
 from algorithms.train import TrainingInterrupted, train
 from tests.helpers import small_hp
+from tests.test_workflow import snakemake_env
 
 ROOT = Path(__file__).resolve().parent.parent
 HP = dict(steps=600, start_steps=200, eval_every=200, eval_episodes=1, diag_every=100,
@@ -219,8 +220,7 @@ def without_package(tmp_path, module):
     shim = tmp_path / "shim"
     shim.mkdir()
     (shim / "sitecustomize.py").write_text(f"import sys\nsys.modules[{module!r}] = None\n")
-    return {**os.environ, "PYTHONPATH": str(shim),
-            "PATH": f"{Path(sys.executable).parent}:{os.environ.get('PATH', '')}"}
+    return snakemake_env({**os.environ, "PYTHONPATH": str(shim)})
 
 
 def test_a_missing_package_stops_the_cli_and_the_workflow_in_one_line(tmp_path):
@@ -270,8 +270,7 @@ def dry_run(folder, train_section, env=None):
         "variants: {td3: {algo: td3}}\n"
         "experiments:\n  e: {variants: [td3], tasks: [ToyEnv], seeds: [0],\n"
         "      budget: {steps: 100, eval_every: 50}, figures: [learning_curves]}\n")
-    env = env or {**os.environ, "PATH": f"{Path(sys.executable).parent}:"
-                                        f"{os.environ.get('PATH', '')}"}
+    env = env or snakemake_env()
     return subprocess.run([str(Path(sys.executable).parent / "snakemake"), "-s",
                            str(ROOT / "Snakefile"), "--directory", str(folder / "wd"), "all",
                            "-n", "-p", "--cores", "1", f"--configfile={config}"],

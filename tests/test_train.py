@@ -97,6 +97,18 @@ def test_bad_cli_input_is_one_clear_line(tmp_path, args, message):
     assert not (tmp_path / "seed0").exists()
 
 
+def test_a_bad_command_is_refused_before_torch_is_imported(tmp_path):
+    """The checks come first (algorithms/cli.py): a bad command costs no torch import."""
+    probe = ("import sys, runpy\nsys.argv = ['train', '--algo', 'td3', '--task', 'Hopper-v5', "
+             f"'--set', 'tau=-1', '--out', {str(tmp_path)!r}]\n"
+             "try:\n    runpy.run_module('algorithms.train', run_name='__main__')\n"
+             "except SystemExit as stop:\n    print(stop.code, 'torch' in sys.modules)\n")
+    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
+                          timeout=60)
+    assert done.stdout.split()[-1] == "False", done.stdout + done.stderr
+    assert "bad value -1.0 for 'tau'" in done.stdout
+
+
 def test_resolve_types_and_defaults():
     hp = registry.resolve("td3", {"start_steps": "1e4", "tau": "0.01", "steps": 5})
     assert hp["start_steps"] == 10_000 and hp["tau"] == 0.01 and hp["steps"] == 5

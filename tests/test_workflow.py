@@ -23,21 +23,27 @@ ROOT = Path(__file__).resolve().parents[1]
 SNAKEMAKE = Path(sys.executable).parent / "snakemake"
 
 
-def _fast_env():
-    """The environment of the snakemake processes, with a `scontrol` that fails at once.
+_NO_SCONTROL = Path(tempfile.mkdtemp(prefix="wf_test_bin_"))
+atexit.register(shutil.rmtree, _NO_SCONTROL, ignore_errors=True)
+(_NO_SCONTROL / "scontrol").write_text("#!/bin/sh\nexit 1\n")
+(_NO_SCONTROL / "scontrol").chmod(0o755)
+
+
+def snakemake_env(base=None):
+    """The environment of a snakemake process (base: os.environ), with a `scontrol` that fails
+    at once and the venv's bin first on PATH.
 
     Importing snakemake imports its SLURM executor plugin, which runs `scontrol show config`
     (10 s timeout). Where SLURM's client tools are installed but no controller answers (this
     machine after `scripts/slurm_cluster.sh stop`), that costs 9 s per snakemake start; the
-    stub makes the plugin see "no SLURM" immediately. Nothing here submits to SLURM."""
-    stub = Path(tempfile.mkdtemp(prefix="wf_test_bin_"))
-    atexit.register(shutil.rmtree, stub, ignore_errors=True)
-    (stub / "scontrol").write_text("#!/bin/sh\nexit 1\n")
-    (stub / "scontrol").chmod(0o755)
-    return {**os.environ, "PATH": f"{stub}{os.pathsep}{os.environ.get('PATH', '')}"}
+    stub makes the plugin see "no SLURM" immediately. Nothing run with it submits to SLURM;
+    the end-to-end run through a real cluster (scripts/ci_slurm_smoke.sh) uses the real one."""
+    base = os.environ if base is None else base
+    return {**base, "PATH": os.pathsep.join([str(_NO_SCONTROL), str(Path(sys.executable).parent),
+                                             base.get("PATH", "")])}
 
 
-ENV = _fast_env()
+ENV = snakemake_env()
 # Snakemake's own notice, printed at every start that reads the repository's workflow profile
 PROFILE_NOTICE = ("Using workflow specific profile profiles/default for setting default command "
                   "line arguments.")

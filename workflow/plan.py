@@ -16,6 +16,7 @@ import envs  # noqa: E402
 from algorithms import registry, tracking  # noqa: E402
 from algorithms.run_identity import BUDGET_KEYS  # noqa: E402  one run identity
 from algorithms.run_identity import budget_tag as run_identity_budget_tag  # noqa: E402
+from algorithms.stages import stage_error  # noqa: E402
 from analysis.io import split_bundle_path  # noqa: E402
 from analysis.names import QCVAE_ALGOS  # noqa: E402
 
@@ -424,8 +425,6 @@ class Plan:
         steps, until = e["budget"]["steps"], e.get("until")
         if until is None:
             return steps
-        from algorithms.train import stage_error
-
         table = self.algo_tables.get(algo) or registry.LOOP_HYPERPARAMS
         hp = {"diag_every": table.get("diag_every", registry.LOOP_HYPERPARAMS["diag_every"])[0],
               **overrides, "steps": steps, "eval_every": e["budget"]["eval_every"]}

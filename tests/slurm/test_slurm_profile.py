@@ -14,6 +14,8 @@ from pathlib import Path
 import pytest
 import yaml
 
+from tests.test_workflow import snakemake_env  # a dry run asks no controller
+
 ROOT = Path(__file__).resolve().parents[2]
 PROFILE = ROOT / "workflow" / "profiles" / "slurm"
 SNAKEFILE = ROOT / "tests" / "slurm" / "Snakefile"
@@ -41,7 +43,7 @@ def test_dry_run_through_profile(tmp_path):
     proc = subprocess.run(
         SNAKEMAKE + ["-n", "-s", str(SNAKEFILE), "--workflow-profile", str(PROFILE),
                      "--directory", str(tmp_path)],
-        cwd=ROOT, capture_output=True, text=True, timeout=300)
+        cwd=ROOT, capture_output=True, text=True, timeout=300, env=snakemake_env())
     out = proc.stdout + proc.stderr
     assert proc.returncode == 0, out
     train = _resources(out, "train")
