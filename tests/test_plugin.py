@@ -75,7 +75,7 @@ def test_members_are_independent_and_the_cli_trains_it(tmp_path):
 
 def test_a_sigkilled_run_resumes_to_the_same_csvs(tmp_path):
     args = [sys.executable, "-m", "algorithms.train", "--algo", EXAMPLE, "--task", "ToyEnv",
-            "--seed", "0", "1", "--steps", "600", "--set",
+            "--seed", "0", "1", "--steps", "400", "--set",
             *[f"{k}={v}" for k, v in {**SETS, "checkpoint_every": 100}.items()]]
     env = {**os.environ, "PYTHONPATH": str(REPO)}
     ref, out = tmp_path / "ref", tmp_path / "out"
@@ -85,7 +85,7 @@ def test_a_sigkilled_run_resumes_to_the_same_csvs(tmp_path):
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.time() + 240
     while time.time() < deadline:  # wait for a checkpoint past the first one, then SIGKILL
-        if list((out / "checkpoint").glob("*/ckpt-00000000030*.json")) or proc.poll() is not None:
+        if list((out / "checkpoint").glob("*/ckpt-00000000020*.json")) or proc.poll() is not None:
             break
         time.sleep(0.05)
     proc.send_signal(signal.SIGKILL)

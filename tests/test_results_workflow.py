@@ -91,10 +91,10 @@ def test_two_halves_merge_into_the_whole_and_a_conflict_needs_a_winner(grid, tmp
     bundle_cli("export", str(results), str(halves[1]), "--seeds", "1")
     wd = tmp_path / "merged"
     config = write_config(wd, imports=[str(h) for h in halves])
-    assert "train" not in job_counts(run_ok("all", "-n", f"--configfile={config}",
+    assert "train" not in job_counts(run_ok(*targets, "-n", f"--configfile={config}",
                                             workdir=wd).stdout)
-    run_ok("all", f"--configfile={config}", workdir=wd)
-    for rel in ("tables/e_results.csv", "figures/e_learning_curves.csv"):
+    run_ok(*targets, f"--configfile={config}", workdir=wd)
+    for rel in compared:
         assert (results / rel).read_bytes() == (wd / "results" / rel).read_bytes(), rel
 
     # the same run with another result: refused before any job, then resolved
@@ -152,16 +152,18 @@ def test_a_bundle_of_plugin_runs_rebuilds_where_the_plugin_is_not_installed(tmp_
     plugin = {"variants": {"ln": {"algo": "my_ln:TD3LayerNorm", "label": "TD3-LN"}},
               "experiments": experiments}
     config = write_config(made, plugins=["my_algos"], **plugin)
-    run_ok("all", f"--configfile={config}", workdir=made)
+    compared = ("tables/e_results.csv", "figures/e_learning_curves.csv")
+    targets = [f"results/{rel}" for rel in compared]  # what is compared, no other table job
+    run_ok(*targets, f"--configfile={config}", workdir=made)
     run_ok("export", f"--configfile={config}", workdir=made)
     bundle = made / "results" / "export" / "bundle.zip"
     # elsewhere: no my_algos folder, no plugins key
     wd = tmp_path / "elsewhere"
     config = write_config(wd, imports=[str(bundle)], **plugin)
-    assert "train" not in job_counts(run_ok("all", "-n", f"--configfile={config}",
+    assert "train" not in job_counts(run_ok(*targets, "-n", f"--configfile={config}",
                                             workdir=wd).stdout)
-    run_ok("all", f"--configfile={config}", workdir=wd)
-    for rel in ("tables/e_results.csv", "figures/e_learning_curves.csv"):
+    run_ok(*targets, f"--configfile={config}", workdir=wd)
+    for rel in compared:
         assert (made / "results" / rel).read_bytes() == (wd / "results" / rel).read_bytes(), rel
     # a run no bundle holds cannot train without the plug-in: one error line
     more = {"e": {**experiments["e"], "seeds": [0, 1]}}

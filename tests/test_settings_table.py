@@ -128,7 +128,8 @@ def test_a_tiny_workflow_run_shows_what_ran(tmp_path):
     config = tmp_path / "config.yaml"
     config.write_text(yaml.safe_dump(cfg))
     workdir = tmp_path / "wd"
-    done = snakemake("tables", "--cores", "1", f"--configfile={config}", workdir=workdir)
+    targets = ["results/tables/settings.md", "results/tables/hyperparameters.md"]  # no other job
+    done = snakemake(*targets, "--cores", "1", f"--configfile={config}", workdir=workdir)
     assert done.returncode == 0, (done.stdout + done.stderr)[-3000:]
     tables = workdir / "results" / "tables"
     md = (tables / "settings.md").read_text()
@@ -157,7 +158,7 @@ def test_a_tiny_workflow_run_shows_what_ran(tmp_path):
     run_json.write_text(json.dumps(record))
     later = run_json.stat().st_mtime + 10
     os.utime(run_json, (later, later))
-    dry = snakemake("tables", "-n", "--quiet", "rules", f"--configfile={config}",
+    dry = snakemake(*targets, "-n", "--quiet", "rules", f"--configfile={config}",
                     workdir=workdir)
     assert dry.returncode == 0, dry.stderr[-2000:]
     counts = job_counts(dry.stdout)

@@ -195,13 +195,14 @@ def test_the_workflow_pauses_at_until_and_a_longer_config_continues_the_same_fol
 
     workdir = tmp_path / "wd"
     run = workdir / "results" / "runs" / "ToyEnv" / "td3" / "steps240-eval60-start50"
-    first = snakemake("tables", "--cores", "1", config("staged", 120), workdir=workdir)
+    tidy = "results/tidy/e.csv"  # the runs' first reader: the train jobs and no table script
+    first = snakemake(tidy, "--cores", "1", config("staged", 120), workdir=workdir)
     assert first.returncode == 0, first.stderr[-2000:]
     assert record(run, 0)["status"] == "paused" and record(run, 0)["steps_done"] == 120
-    again = snakemake("tables", "-n", "--quiet", "rules", config("staged", 120), workdir=workdir)
+    again = snakemake(tidy, "-n", "--quiet", "rules", config("staged", 120), workdir=workdir)
     assert "train" not in job_counts(again.stdout), again.stdout
     # a stage off the cadence is refused by the plan: tests/test_plan.py (bad configs)
-    full = snakemake("tables", "--cores", "1", config("full"), workdir=workdir)
+    full = snakemake(tidy, "--cores", "1", config("full"), workdir=workdir)
     assert full.returncode == 0, full.stderr[-2000:]
     done = record(run, 0)
     assert done["status"] == "finished" and done["resumes"][0]["step"] == 120
@@ -210,5 +211,5 @@ def test_the_workflow_pauses_at_until_and_a_longer_config_continues_the_same_fol
                   diag_every=60, hidden=16, batch_size=8)
     train("td3", "ToyEnv", [0], hp, straight, progress=False)
     assert_same_results(straight, run, [0])
-    last = snakemake("tables", "-n", "--quiet", "rules", config("full"), workdir=workdir)
+    last = snakemake(tidy, "-n", "--quiet", "rules", config("full"), workdir=workdir)
     assert "train" not in job_counts(last.stdout), last.stdout

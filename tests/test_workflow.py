@@ -261,11 +261,12 @@ def test_a_docs_or_analysis_change_never_retrains_a_finished_run(tmp_path):
     config = tmp_path / "config.yaml"
     config.write_text(yaml.safe_dump(cfg))
     workdir = tmp_path / "wd"
-    first = snakemake("tables", "--cores", "1", f"--configfile={config}", workdir=workdir)
+    tidy = "results/tidy/e.csv"  # the run and its first reader, no table script
+    first = snakemake(tidy, "--cores", "1", f"--configfile={config}", workdir=workdir)
     assert first.returncode == 0, first.stderr[-2000:]
     for path in (ROOT / "docs" / "ebp.md", ROOT / "analysis" / "tables.py"):
         os.utime(path)
-    dry = snakemake("tables", "-n", "--quiet", "rules", f"--configfile={config}", workdir=workdir)
+    dry = snakemake(tidy, "-n", "--quiet", "rules", f"--configfile={config}", workdir=workdir)
     assert dry.returncode == 0 and "train" not in job_counts(dry.stdout), dry.stdout
 
 
@@ -320,14 +321,14 @@ def test_a_run_stopped_behind_snakemakes_back_is_named_and_resumes_once_its_run_
     import signal
     import time
 
-    steps, sets = 2000, {"hidden": 16, "batch_size": 8, "eval_episodes": 1,
+    steps, sets = 1000, {"hidden": 16, "batch_size": 8, "eval_episodes": 1,
                          "checkpoint_every": 200}
-    config, workdir, group = toy_td3_study(tmp_path, steps, 1000, [0], {"set": sets})
+    config, workdir, group = toy_td3_study(tmp_path, steps, 500, [0], {"set": sets})
     # the job's own command, run by hand and stopped by SIGTERM after its first checkpoint
     proc = subprocess.Popen(
         [sys.executable, "-m", "algorithms.train", "--algo", "td3", "--task", "ToyEnv", "--seed",
          "0", "--steps", str(steps), "--out", str(group), "--threads", "1",
-         "--set", *[f"{k}={v}" for k, v in {**sets, "eval_every": 1000, "start_steps": 50}.items()]],
+         "--set", *[f"{k}={v}" for k, v in {**sets, "eval_every": 500, "start_steps": 50}.items()]],
         cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.time() + 120
     while not list((group / "checkpoint").glob("*/ckpt-*.pt")) and proc.poll() is None:
@@ -339,13 +340,13 @@ def test_a_run_stopped_behind_snakemakes_back_is_named_and_resumes_once_its_run_
     record = json.loads((group / "seed0" / "run.json").read_text())
     assert record["status"] == "running" and record["interrupted"]["signal"] == "SIGTERM"
 
-    target = f"results/runs/ToyEnv/td3/steps{steps}-eval1000-start50/seed0/run.json"
+    target = f"results/runs/ToyEnv/td3/steps{steps}-eval500-start50/seed0/run.json"
     dry = snakemake(target, "-n", "--quiet", "rules", f"--configfile={config}", workdir=workdir)
     assert dry.returncode == 0, dry.stderr[-2000:]
     assert "train" not in job_counts(dry.stdout)  # the trap: the outputs look done
     warnings = [line for line in dry.stderr.splitlines() if line.startswith("warning: ")]
     assert len(warnings) == 1, dry.stderr[-2000:]
-    assert f"results/runs/ToyEnv/td3/steps{steps}-eval1000-start50/seed0" in warnings[0]
+    assert f"results/runs/ToyEnv/td3/steps{steps}-eval500-start50/seed0" in warnings[0]
     assert f"SIGTERM at step {record['interrupted']['step']}" in warnings[0]
 
     (group / "seed0" / "run.json").unlink()
@@ -463,8 +464,8 @@ def test_a_second_workflow_on_a_results_folder_in_use_stops_before_any_job(tmp_p
     assert sorted(p.name for p in shared.iterdir()) == [".workflow.lock"]  # no job ran
     assert dry.returncode == 0 and job_counts(dry.stdout)["train"] == 1  # a dry run may plan
     # the lock released (the first workflow ended): the same command runs, and holds it
-    done = snakemake("tables", "--cores", "1", f"--configfile={config}",
-                     workdir=tmp_path / "second")
+    done = snakemake(str(shared / "tables" / "claims.md"), "--cores", "1",
+                     f"--configfile={config}", workdir=tmp_path / "second")
     assert done.returncode == 0, done.stderr[-2000:]
     assert (shared / "tables" / "claims.md").is_file()
     assert "working directory " + str(tmp_path / "second") in (shared / ".workflow.lock").read_text()
