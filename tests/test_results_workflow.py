@@ -33,6 +33,10 @@ TABLES = ["tables/e_results.csv", "tables/e_runtime.csv", "tables/claims.csv",
           "figures/probability_of_improvement.csv", "figures/m_mechanism.csv",
           "figures/m_q_values.csv", "figures/m_toy_profile.csv"]
 
+# what the merge and the plug-in bundle compare, asked for alone: no other table or figure job
+COMPARED = ("tables/e_results.csv", "figures/e_learning_curves.csv")
+COMPARED_TARGETS = [f"results/{rel}" for rel in COMPARED]
+
 
 def write_config(folder: Path, **extra) -> Path:
     folder.mkdir(parents=True, exist_ok=True)
@@ -91,10 +95,10 @@ def test_two_halves_merge_into_the_whole_and_a_conflict_needs_a_winner(grid, tmp
     bundle_cli("export", str(results), str(halves[1]), "--seeds", "1")
     wd = tmp_path / "merged"
     config = write_config(wd, imports=[str(h) for h in halves])
-    assert "train" not in job_counts(run_ok(*targets, "-n", f"--configfile={config}",
+    assert "train" not in job_counts(run_ok(*COMPARED_TARGETS, "-n", f"--configfile={config}",
                                             workdir=wd).stdout)
-    run_ok(*targets, f"--configfile={config}", workdir=wd)
-    for rel in compared:
+    run_ok(*COMPARED_TARGETS, f"--configfile={config}", workdir=wd)
+    for rel in COMPARED:
         assert (results / rel).read_bytes() == (wd / "results" / rel).read_bytes(), rel
 
     # the same run with another result: refused before any job, then resolved
@@ -152,18 +156,16 @@ def test_a_bundle_of_plugin_runs_rebuilds_where_the_plugin_is_not_installed(tmp_
     plugin = {"variants": {"ln": {"algo": "my_ln:TD3LayerNorm", "label": "TD3-LN"}},
               "experiments": experiments}
     config = write_config(made, plugins=["my_algos"], **plugin)
-    compared = ("tables/e_results.csv", "figures/e_learning_curves.csv")
-    targets = [f"results/{rel}" for rel in compared]  # what is compared, no other table job
-    run_ok(*targets, f"--configfile={config}", workdir=made)
+    run_ok(*COMPARED_TARGETS, f"--configfile={config}", workdir=made)
     run_ok("export", f"--configfile={config}", workdir=made)
     bundle = made / "results" / "export" / "bundle.zip"
     # elsewhere: no my_algos folder, no plugins key
     wd = tmp_path / "elsewhere"
     config = write_config(wd, imports=[str(bundle)], **plugin)
-    assert "train" not in job_counts(run_ok(*targets, "-n", f"--configfile={config}",
+    assert "train" not in job_counts(run_ok(*COMPARED_TARGETS, "-n", f"--configfile={config}",
                                             workdir=wd).stdout)
-    run_ok(*targets, f"--configfile={config}", workdir=wd)
-    for rel in compared:
+    run_ok(*COMPARED_TARGETS, f"--configfile={config}", workdir=wd)
+    for rel in COMPARED:
         assert (made / "results" / rel).read_bytes() == (wd / "results" / rel).read_bytes(), rel
     # a run no bundle holds cannot train without the plug-in: one error line
     more = {"e": {**experiments["e"], "seeds": [0, 1]}}
