@@ -728,30 +728,39 @@ def test_every_algorithms_state_is_data_and_restores_through_weights_only(algo, 
     assert all(torch.equal(x, y) for (_, x), (_, y) in zip(saved, restored))
 
 
-def resume_refused(out):
+def resume_refused(out, capsys=None):
     """Rerun the toy command on `out`: it must exit 4 (unusable checkpoint) with one line of
-    stderr, which is returned."""
-    done = subprocess.run([sys.executable, "-m", "algorithms.train", *TOY_ARGS, "--out",
-                           str(out)], cwd=REPO, capture_output=True, text=True, timeout=120)
-    err = done.stderr.strip().splitlines()
-    assert done.returncode == cli.EXIT_CHECKPOINT and len(err) == 1, done.stderr
+    stderr, which is returned. In a fresh process (the crafted pickles: nothing may run there),
+    or, capsys given, through cli.main in this one."""
+    if capsys is None:
+        done = subprocess.run([sys.executable, "-m", "algorithms.train", *TOY_ARGS, "--out",
+                               str(out)], cwd=REPO, capture_output=True, text=True, timeout=120)
+        code, stderr = done.returncode, done.stderr
+    else:
+        capsys.readouterr()
+        with pytest.raises(SystemExit) as stop:
+            main(TOY_ARGS + ["--out", str(out)])
+        code, stderr = stop.value.code, capsys.readouterr().err
+    err = stderr.strip().splitlines()
+    assert code == cli.EXIT_CHECKPOINT and len(err) == 1, stderr
     return err[0]
 
 
 @pytest.mark.parametrize("payload", [{}, {"agent": 1, "replay": [], "step": "x"}])
-def test_a_data_only_checkpoint_of_another_structure_is_one_line(tmp_path, payload):
+def test_a_data_only_checkpoint_of_another_structure_is_one_line(tmp_path, payload, capsys):
     """Right hash, data only, its own configuration, but not what this code writes: one line,
     exit 4, run.json kept."""
     _, path = interrupted_run(tmp_path)
     before = (tmp_path / "seed0" / "run.json").read_text()
     config = torch.load(path, weights_only=True)["config"]
     rewrite_checkpoint(path, {"format": ckpt.FORMAT, "config": config, **payload}, ckpt.FORMAT)
-    line = resume_refused(tmp_path)
+    line = resume_refused(tmp_path, capsys)
     assert "does not hold what this code writes" in line and "--fresh" in line
     assert (tmp_path / "seed0" / "run.json").read_text() == before
 
 
-def test_a_checkpoint_whose_embedded_config_differs_from_its_record_is_one_line(tmp_path):
+def test_a_checkpoint_whose_embedded_config_differs_from_its_record_is_one_line(tmp_path,
+                                                                                capsys):
     """The .pt holds another configuration than its .json record says (hash recomputed): one
     line, exit 4, run.json not left as it would be after a crash."""
     _, path = interrupted_run(tmp_path)
@@ -759,6 +768,6 @@ def test_a_checkpoint_whose_embedded_config_differs_from_its_record_is_one_line(
     payload["config"]["hyperparams"]["tau"] = 0.5
     rewrite_checkpoint(path, payload, ckpt.FORMAT)
     before = (tmp_path / "seed0" / "run.json").read_text()
-    line = resume_refused(tmp_path)
+    line = resume_refused(tmp_path, capsys)
     assert "does not match its own record" in line and "'tau'" in line
     assert (tmp_path / "seed0" / "run.json").read_text() == before

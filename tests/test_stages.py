@@ -79,18 +79,19 @@ def test_a_stage_is_a_multiple_of_the_evaluation_and_diagnostics_cadence(tmp_pat
 
 def test_the_wall_clock_cadence_checkpoints_without_changing_results(tmp_path, monkeypatch):
     """checkpoint_minutes: a checkpoint once that much time passed (here: a clock that jumps an
-    hour per call), results identical to a run without one; not part of the identity."""
+    hour every 40th call), results identical to a run without one; not part of the identity."""
     from algorithms import run_identity
     import algorithms.train as train_module
 
     hp = hp_of("td3", 600, checkpoint_every=0)
     train("td3", "ToyEnv", [0], hp, tmp_path / "plain", progress=False)
-    clock = iter(range(0, 10**9, 3600))
-    monkeypatch.setattr(train_module.time, "monotonic", lambda: float(next(clock)))
+    calls = iter(range(10**9))
+    monkeypatch.setattr(train_module.time, "monotonic", lambda: 3600.0 * (next(calls) // 40))
     ticked = hp_of("td3", 600, checkpoint_every=0, checkpoint_minutes=1, keep_checkpoint=True)
     train("td3", "ToyEnv", [0], ticked, tmp_path / "ticked", progress=False)
     assert_same_results(tmp_path / "plain", tmp_path / "ticked", [0])
-    assert record(tmp_path / "ticked", 0)["checkpoint"]["count"] > 100  # one per step here
+    count = record(tmp_path / "ticked", 0)["checkpoint"]["count"]
+    assert 5 <= count < 600, count  # by the clock: many, at no cadence of steps
     assert run_identity.first_difference("td3", hp, ticked) is None
 
 

@@ -289,7 +289,10 @@ def test_a_plugin_from_outside_the_repository_runs_through_the_workflow(tmp_path
                                  "figures": ["probability_of_improvement"]}}}
     config = tmp_path / "config.yaml"
     config.write_text(yaml.safe_dump(cfg))
-    done = snakemake("all", "--cores", "2", f"--configfile={config}", workdir=workdir)
+    checked = ["tables/e_results.md", "tables/hyperparameters.md",
+               "figures/probability_of_improvement.csv"]  # asked for alone: no other job
+    done = snakemake(*[f"results/{rel}" for rel in checked], "--cores", "2",
+                     f"--configfile={config}", workdir=workdir)
     assert done.returncode == 0, (done.stdout + done.stderr)[-3000:]
     results = workdir / "results"
     assert "TD3-LN" in (results / "tables" / "e_results.md").read_text()
