@@ -15,10 +15,9 @@ import torch
 
 import envs
 from algorithms import checkpoint as ckpt
-from algorithms import registry
+from algorithms import cli, registry
 from algorithms import train as train_module
 from algorithms.checkpoint import CheckpointError
-from algorithms import cli
 from algorithms.cli import main
 from algorithms.replay import ReplayBuffer
 from algorithms.train import TrainingDiverged, TrainingInterrupted, train

@@ -95,7 +95,8 @@ def test_two_halves_merge_into_the_whole_and_a_conflict_needs_a_winner(grid, tmp
     bundle_cli("export", str(results), str(halves[1]), "--seeds", "1")
     wd = tmp_path / "merged"
     config = write_config(wd, imports=[str(h) for h in halves])
-    assert "train" not in job_counts(run_ok(*COMPARED_TARGETS, "-n", f"--configfile={config}",
+    # all of it planned (experiment m's one run is in one half only), the compared files built
+    assert "train" not in job_counts(run_ok("all", "-n", f"--configfile={config}",
                                             workdir=wd).stdout)
     run_ok(*COMPARED_TARGETS, f"--configfile={config}", workdir=wd)
     for rel in COMPARED:
@@ -162,9 +163,11 @@ def test_a_bundle_of_plugin_runs_rebuilds_where_the_plugin_is_not_installed(tmp_
     # elsewhere: no my_algos folder, no plugins key
     wd = tmp_path / "elsewhere"
     config = write_config(wd, imports=[str(bundle)], **plugin)
-    assert "train" not in job_counts(run_ok(*COMPARED_TARGETS, "-n", f"--configfile={config}",
+    # every table and figure where the plug-in is not installed (settings and hyperparameters
+    # read its table from the runs: common.smk, analysis/settings_table.py)
+    assert "train" not in job_counts(run_ok("all", "-n", f"--configfile={config}",
                                             workdir=wd).stdout)
-    run_ok(*COMPARED_TARGETS, f"--configfile={config}", workdir=wd)
+    run_ok("all", f"--configfile={config}", workdir=wd)
     for rel in COMPARED:
         assert (made / "results" / rel).read_bytes() == (wd / "results" / rel).read_bytes(), rel
     # a run no bundle holds cannot train without the plug-in: one error line

@@ -91,7 +91,7 @@ def test_the_wall_clock_cadence_checkpoints_without_changing_results(tmp_path, m
     train("td3", "ToyEnv", [0], ticked, tmp_path / "ticked", progress=False)
     assert_same_results(tmp_path / "plain", tmp_path / "ticked", [0])
     count = record(tmp_path / "ticked", 0)["checkpoint"]["count"]
-    assert 5 <= count < 600, count  # by the clock: many, at no cadence of steps
+    assert 5 <= count <= 60, count  # by the clock (16 here), not one per step (600)
     assert run_identity.first_difference("td3", hp, ticked) is None
 
 

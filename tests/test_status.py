@@ -231,9 +231,9 @@ def test_make_tables_goes_on_after_snakemake_is_killed(tmp_path):
             "short": {"variants": ["td3"], "tasks": ["InvertedPendulum-v5"], "seeds": [0],
                       "budget": {"steps": 250, **budget}, "tables": ["results"]},
             "long": {"variants": ["td3"], "tasks": ["InvertedPendulum-v5"], "seeds": [0],
-                     "budget": {"steps": 2000, **budget}, "tables": ["results"]}}}))
+                     "budget": {"steps": 3000, **budget}, "tables": ["results"]}}}))
     runs = workdir / "res/runs/InvertedPendulum-v5/td3"
-    short, long = runs / "steps250-eval250-start100/seed0", runs / "steps2000-eval250-start100/seed0"
+    short, long = runs / "steps250-eval250-start100/seed0", runs / "steps3000-eval250-start100/seed0"
     first = _make_tables(venv, workdir, cfg, tmp_path / "first.log", start_new_session=True)
     deadline = time.time() + 400
     while time.time() < deadline and first.poll() is None:

@@ -105,7 +105,7 @@ def test_a_bad_command_is_refused_before_torch_is_imported(tmp_path):
              "except SystemExit as stop:\n    print(stop.code, 'torch' in sys.modules)\n")
     done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
                           timeout=60)
-    assert done.stdout.split()[-1] == "False", done.stdout + done.stderr
+    assert done.stdout.split()[-1:] == ["False"], done.stdout + done.stderr
     assert "bad value -1.0 for 'tau'" in done.stdout
 
 

@@ -466,7 +466,8 @@ def test_a_second_workflow_on_a_results_folder_in_use_stops_before_any_job(tmp_p
     assert "Traceback" not in second.stderr
     assert sorted(p.name for p in shared.iterdir()) == [".workflow.lock"]  # no job ran
     assert dry.returncode == 0 and job_counts(dry.stdout)["train"] == 1  # a dry run may plan
-    # the lock released (the first workflow ended): the same command runs, and holds it
+    # the lock released (the first workflow ended): the same workflow runs (its claims table
+    # asked for), and holds it
     done = snakemake(str(shared / "tables" / "claims.md"), "--cores", "1",
                      f"--configfile={config}", workdir=tmp_path / "second")
     assert done.returncode == 0, done.stderr[-2000:]
