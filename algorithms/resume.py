@@ -1,8 +1,8 @@
 """Stop and go on: the checkpoint a run resumes from, and what a checkpoint of the training loop
 holds and how it is put back (docs/checkpoint.md; the stages a run may pause at are
-algorithms/stages.py). The loop
-itself (algorithms/train.py) calls open_checkpoint() before it starts, snapshot() at a
-checkpoint and restore() to go on; the files and their format are algorithms/checkpoint.py's.
+algorithms/stages.py). The loop itself (algorithms/train.py) calls open_checkpoint() before it
+starts, snapshot() at a checkpoint and restore() to go on; the files and their format are
+algorithms/checkpoint.py's.
 """
 import json
 import sys

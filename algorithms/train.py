@@ -568,4 +568,3 @@ class _Run:
         if self.progress:
             self.progress.close()
         raise TrainingDiverged(message, info)
-
