@@ -32,9 +32,10 @@ TEST_WORKERS ?= auto
 
 # the tests include tracking's (tests/test_tracking.py), so its packages too. loadfile: a test
 # file runs whole on one worker, so a module fixture (a trained grid) is made once; loadgroup's
-# xdist_group marks do nothing under pytest 9.2 (xdist 3.8 renames item._nodeid, 9.2 reads _id)
+# xdist_group marks do nothing under pytest 9.2 (xdist 3.8 renames item._nodeid, 9.2 reads _id).
+# --no-loadscope-reorder: files go out longest first, as tests/conftest.py orders them
 test: $(STAMP) $(TRACKING)
-	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadfile --durations=25
+	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadfile --no-loadscope-reorder --durations=25
 
 # after a killed Snakemake: its stale directory lock goes first (workflow/scripts/stale_lock.py),
 # and the profile's rerun-incomplete reruns its unfinished jobs, which resume from checkpoints

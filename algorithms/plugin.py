@@ -18,9 +18,7 @@ Two kinds of class are accepted; the suite tells them apart itself.
 Both kinds declare HYPERPARAMS = {key: (default, doc[, valid range or set])} in the built-ins'
 format (algorithms/registry.py) and may set DISPLAY_NAME (default: the class name).
 """
-import importlib
 import random
-import re
 import sys
 
 import numpy as np
@@ -31,30 +29,10 @@ from algorithms.checkpoint import (CheckpointError, global_rng_state, set_global
                                    to_data)
 
 SINGLE_SEED_METHODS = ("act", "train_step", "state_dict", "load_state_dict")
-NAME = re.compile(r"^[A-Za-z_][\w.]*:[A-Za-z_]\w*$")
 
 
 class PluginError(ValueError):
     """A plug-in that cannot be used; the message is one line naming the fault."""
-
-
-def load_class(spec: str):
-    """'package.module:Class' -> the class as its module defines it. PluginError (one line) if
-    the module does not import or the class is missing. Its HYPERPARAMS are checked by the
-    registry (registry.check_hyperparams), then as_agent_class makes it an agent."""
-    if not NAME.match(spec):
-        raise PluginError(f"'{spec}' is neither a built-in algorithm nor 'package.module:Class'")
-    module_name, class_name = spec.split(":")
-    try:
-        module = importlib.import_module(module_name)
-    except Exception as error:  # noqa: BLE001 (any import failure is the plug-in's fault)
-        detail = " ".join(f"{type(error).__name__}: {error}".split())
-        raise PluginError(f"plug-in module '{module_name}' does not import ({detail}); is its "
-                          f"folder on PYTHONPATH (CLI) or in the config's `plugins:`?") from None
-    cls = getattr(module, class_name, None)
-    if not isinstance(cls, type):
-        raise PluginError(f"plug-in module '{module_name}' has no class '{class_name}'")
-    return cls
 
 
 def as_agent_class(spec: str, cls):
@@ -107,7 +85,7 @@ def _scalar(value) -> float:
 class SingleSeedAgents(Agent):
     """N single-seed agents (one per seed) behind the member-axis interface of the loop."""
 
-    PLAIN = None  # the plug-in's class (set by load_class)
+    PLAIN = None  # the plug-in's class (set by as_agent_class)
 
     def __init__(self, obs_dim, act_dim, action_low, action_high, seeds, hp, device):
         super().__init__(obs_dim, act_dim, action_low, action_high, seeds, hp, device)

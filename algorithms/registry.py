@@ -61,13 +61,37 @@ def agent_class(algo: str):
     if ":" not in algo:
         raise ConfigError(f"unknown algorithm '{algo}'; known algorithms: {', '.join(ALGORITHMS)}, "
                           f"or a plug-in as 'package.module:Class'")
-    from algorithms.plugin import PluginError, as_agent_class, load_class
+    cls = load_plugin_class(algo)
+    check_hyperparams(algo, getattr(cls, "HYPERPARAMS", None))
+    # imported only now: it imports torch (1.3 s), which a plug-in not installed here (its runs
+    # from bundles) never needs; an installed one has imported torch itself
+    from algorithms.plugin import PluginError, as_agent_class
     try:
-        cls = load_class(algo)
-        check_hyperparams(algo, getattr(cls, "HYPERPARAMS", None))
         return as_agent_class(algo, cls)
     except PluginError as error:
         raise ConfigError(str(error)) from None
+
+
+PLUGIN_NAME = re.compile(r"^[A-Za-z_][\w.]*:[A-Za-z_]\w*$")
+
+
+def load_plugin_class(spec: str):
+    """'package.module:Class' -> the class as its module defines it. ConfigError (one line) if
+    the module does not import or the class is missing. Its HYPERPARAMS are checked by
+    check_hyperparams, then algorithms.plugin.as_agent_class makes it an agent."""
+    if not PLUGIN_NAME.match(spec):
+        raise ConfigError(f"'{spec}' is neither a built-in algorithm nor 'package.module:Class'")
+    module_name, class_name = spec.split(":")
+    try:
+        module = importlib.import_module(module_name)
+    except Exception as error:  # noqa: BLE001 (any import failure is the plug-in's fault)
+        detail = " ".join(f"{type(error).__name__}: {error}".split())
+        raise ConfigError(f"plug-in module '{module_name}' does not import ({detail}); is its "
+                          f"folder on PYTHONPATH (CLI) or in the config's `plugins:`?") from None
+    cls = getattr(module, class_name, None)
+    if not isinstance(cls, type):
+        raise ConfigError(f"plug-in module '{module_name}' has no class '{class_name}'")
+    return cls
 
 
 LOOP_READS = ("start_steps", "batch_size")  # the loop's own keys that an algorithm declares

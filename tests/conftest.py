@@ -1,3 +1,4 @@
+import json
 import os
 import sys
 from pathlib import Path
@@ -9,3 +10,19 @@ torch.set_num_threads(1)
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 os.chdir(ROOT)
+
+FILE_SECONDS = ROOT / "tests" / "file_seconds.json"
+
+
+def pytest_collection_modifyitems(config, items):
+    """The longest test files first. make test hands whole files to its workers in this order
+    (--dist loadfile --no-loadscope-reorder), so the long end-to-end files start at once and
+    the short ones fill the end: longest-processing-time-first. xdist's own order (most tests
+    first) left a 100 s file of four tests for the end, on one worker while the other idled.
+    The seconds are measured (tests/file_seconds.py); a file not listed goes last. Stable: the
+    order within a file, and of files not listed, stays the collection's."""
+    try:
+        seconds = json.loads(FILE_SECONDS.read_text())
+    except (OSError, ValueError):
+        return
+    items.sort(key=lambda item: -float(seconds.get(item.nodeid.split("::")[0], 0.0)))

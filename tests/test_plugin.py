@@ -166,3 +166,17 @@ def test_faulty_plugins_are_one_line(plugin_folder, name, message, capsys, tmp_p
     with pytest.raises(SystemExit) as code:  # and the CLI stops before writing anything
         cli.main(["--algo", name, "--task", "ToyEnv", "--out", str(tmp_path / "out")])
     assert message in str(code.value.code) and not (tmp_path / "out").exists()
+
+
+def test_a_plugin_not_installed_is_refused_before_torch_is_imported():
+    """The plan names such a variant's runs from bundles (workflow/plan.py): telling it is not
+    installed must not cost the torch import (1.3 s a snakemake start)."""
+    probe = ("import sys\nfrom algorithms import registry\n"
+             "try:\n    registry.agent_class('no_such_module:Agent')\n"
+             "except registry.ConfigError as error:\n    print(error)\n"
+             "print('torch' in sys.modules)\n")
+    done = subprocess.run([sys.executable, "-c", probe], cwd=REPO, capture_output=True,
+                          text=True, check=True)
+    message, torch_loaded = done.stdout.splitlines()
+    assert "plug-in module 'no_such_module' does not import" in message
+    assert torch_loaded == "False"

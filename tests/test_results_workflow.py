@@ -78,9 +78,10 @@ def test_a_bundle_rebuilds_the_tables_without_training(grid, tmp_path):
     bundle = grid / "results" / "export" / "bundle.zip"
     wd = tmp_path / "laptop"
     config = write_config(wd, imports=[str(bundle)])
-    dry = run_ok("all", "-n", f"--configfile={config}", workdir=wd)
-    assert "train" not in job_counts(dry.stdout) and "tidy" in job_counts(dry.stdout)
-    run_ok("all", f"--configfile={config}", workdir=wd)
+    # the plan a real run logs before its first job (its Job stats, as a dry run's)
+    done = run_ok("all", f"--configfile={config}", workdir=wd)
+    counts = job_counts(done.stdout + done.stderr)
+    assert "train" not in counts and "tidy" in counts
     assert_same_outputs(grid, wd)
     assert not (wd / "results" / "runs").exists()  # read in place, nothing unpacked
     sources = (wd / "results" / "tables" / "e_results.sources.json").read_text()
@@ -165,9 +166,9 @@ def test_a_bundle_of_plugin_runs_rebuilds_where_the_plugin_is_not_installed(tmp_
     config = write_config(wd, imports=[str(bundle)], **plugin)
     # every table and figure where the plug-in is not installed (settings and hyperparameters
     # read its table from the runs: common.smk, analysis/settings_table.py)
-    assert "train" not in job_counts(run_ok("all", "-n", f"--configfile={config}",
-                                            workdir=wd).stdout)
-    run_ok("all", f"--configfile={config}", workdir=wd)
+    done = run_ok("all", f"--configfile={config}", workdir=wd)
+    counts = job_counts(done.stdout + done.stderr)
+    assert "train" not in counts and "table_settings" in counts
     for rel in COMPARED:
         assert (made / "results" / rel).read_bytes() == (wd / "results" / rel).read_bytes(), rel
     # a run no bundle holds cannot train without the plug-in: one error line
