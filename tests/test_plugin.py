@@ -79,8 +79,9 @@ def test_a_sigkilled_run_resumes_to_the_same_csvs(tmp_path):
             *[f"{k}={v}" for k, v in {**SETS, "checkpoint_every": 100}.items()]]
     env = {**os.environ, "PYTHONPATH": str(REPO)}
     ref, out = tmp_path / "ref", tmp_path / "out"
-    subprocess.run(args + ["--out", str(ref)], check=True, env=env, cwd=REPO, timeout=300,
-                   capture_output=True)
+    # the uninterrupted run in this process (test_members_are_independent_and_the_cli_trains_it:
+    # the CLI and train() write the same files), the killed one through the CLI
+    train(EXAMPLE, "ToyEnv", [0, 1], hp(steps=400, checkpoint_every=100), ref, progress=False)
     proc = subprocess.Popen(args + ["--out", str(out)], env=env, cwd=REPO,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.time() + 240
