@@ -63,8 +63,8 @@ def agent_class(algo: str):
                           f"or a plug-in as 'package.module:Class'")
     cls = load_plugin_class(algo)
     check_hyperparams(algo, getattr(cls, "HYPERPARAMS", None))
-    # imported only now: it imports torch (1.3 s), which a plug-in not installed here (its runs
-    # from bundles) never needs; an installed one has imported torch itself
+    # imported only now: it imports torch (1.3 s), which refusing a plug-in not installed here
+    # (its runs come from bundles) never needs
     from algorithms.plugin import PluginError, as_agent_class
     try:
         return as_agent_class(algo, cls)

@@ -22,7 +22,7 @@ def pytest_collection_modifyitems(config, items):
     The seconds are measured (tests/file_seconds.py); a file not listed goes last. Stable: the
     order within a file, and of files not listed, stays the collection's."""
     try:
-        seconds = json.loads(FILE_SECONDS.read_text())
-    except (OSError, ValueError):
-        return
-    items.sort(key=lambda item: -float(seconds.get(item.nodeid.split("::")[0], 0.0)))
+        seconds = {str(f): float(s) for f, s in json.loads(FILE_SECONDS.read_text()).items()}
+    except (OSError, ValueError, TypeError, AttributeError):
+        return  # absent or damaged: a hint only, the collection's order stays
+    items.sort(key=lambda item: -seconds.get(item.nodeid.split("::")[0], 0.0))

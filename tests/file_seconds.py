@@ -19,8 +19,9 @@ def file_seconds(report: Path) -> dict:
     """{tests/FILE.py: seconds} summed over its test cases (setup, call and teardown)."""
     seconds = defaultdict(float)
     for case in ET.parse(report).getroot().iter("testcase"):
-        module = case.get("classname", "").split(".")
-        # classname is the module path with dots (a class of tests adds one part)
+        module = [part for part in case.get("classname", "").split(".") if part]
+        # classname is the module path with dots (a class of tests adds one part; a file that
+        # failed to collect has none)
         while module and not (ROOT / Path(*module).with_suffix(".py")).is_file():
             module = module[:-1]
         if module:

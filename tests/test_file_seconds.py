@@ -11,6 +11,8 @@ REPORT = """<?xml version="1.0" encoding="utf-8"?>
 <testcase classname="tests.test_stats" name="test_b" time="0.5"/>
 <testcase classname="tests.test_plan.TestSomething" name="test_c" time="3.0"/>
 <testcase classname="tests.no_such_file" name="test_d" time="9.0"/>
+<testcase classname="tests.slurm.test_slurm_profile" name="test_e" time="2.0"/>
+<testcase classname="" name="tests/test_broken.py" time="0.1"/>
 </testsuite></testsuites>
 """
 
@@ -19,8 +21,10 @@ def test_seconds_are_summed_per_file_and_a_class_belongs_to_its_file(tmp_path):
     report = tmp_path / "junit.xml"
     report.write_text(REPORT)
     table = file_seconds(report)
-    assert table == {"tests/test_plan.py": 3.0, "tests/test_stats.py": 1.8}  # 1.75 rounded
-    assert list(table) == ["tests/test_plan.py", "tests/test_stats.py"]  # longest first
+    assert table == {"tests/test_plan.py": 3.0, "tests/slurm/test_slurm_profile.py": 2.0,
+                     "tests/test_stats.py": 1.8}  # 1.75 rounded; a collection error is no file
+    assert list(table) == ["tests/test_plan.py", "tests/slurm/test_slurm_profile.py",
+                           "tests/test_stats.py"]  # longest first
 
 
 def test_the_longest_file_goes_first_and_the_order_within_a_file_stays(monkeypatch, tmp_path):
@@ -32,3 +36,14 @@ def test_the_longest_file_goes_first_and_the_order_within_a_file_stays(monkeypat
     conftest.pytest_collection_modifyitems(None, items)
     assert [i.nodeid for i in items] == ["tests/b.py::w", "tests/b.py::v", "tests/a.py::x",
                                          "tests/a.py::y", "tests/c.py::z"]
+
+
+def test_a_damaged_seconds_file_leaves_the_collections_order(monkeypatch, tmp_path):
+    seconds = tmp_path / "file_seconds.json"
+    monkeypatch.setattr(conftest, "FILE_SECONDS", seconds)
+    ids = ["tests/a.py::x", "tests/b.py::y"]
+    for text in ("[1, 2]", '{"tests/b.py": null}', '{"tests/b.py": "x"}', "{not json", ""):
+        seconds.write_text(text)
+        items = [SimpleNamespace(nodeid=i) for i in ids]
+        conftest.pytest_collection_modifyitems(None, items)
+        assert [i.nodeid for i in items] == ids, text
