@@ -242,6 +242,14 @@ def gain_three_ways(tidy, paper, tasks, step, target="ebp", baseline="td3",
             used_c.append(task)
     add("a) paper EBP / paper TD3", a, used_a, "paper: mean, std, n = 10 per cell")
     add("b) paper EBP / our TD3", b, used_b, "paper EBP (n = 10) over our per-seed TD3")
+    # b) again on the tasks that have the minimum of seeds, while others have fewer (runs still
+    # coming in): which tasks enter is fixed by how many seeds ran, never by their values
+    full = [(task, cell) for task, cell in zip(used_b, b) if cell[1][2] >= min_seeds]
+    if full and len(full) < len(b):
+        own = own_gain(paper, target, baseline, [t for t, _ in full], step)
+        add(f"b) paper EBP / our TD3, the tasks with {min_seeds}+ seeds", [c for _, c in full],
+            [t for t, _ in full], f"paper EBP (n = 10) over our per-seed TD3; the paper's own "
+            f"gain on the same tasks: {fmt(own, 1)} %")
     add("c) our EBP / our TD3", c, used_c, "our per-seed values, both variants")
     if outside is not None:
         for source, refs in outside_sources(outside, step):
@@ -256,15 +264,21 @@ def gain_three_ways(tidy, paper, tasks, step, target="ebp", baseline="td3",
                 cells.append(((*p_t, PAPER_N), (float(r["mean"]), float(r["std"]),
                                                 int(r["n_seeds"]))))
                 used.append(task)
-            own = gain_from_summaries([((*paper_cell(paper, target, t, step), PAPER_N),
-                                         (*paper_cell(paper, baseline, t, step), PAPER_N))
-                                        for t in used]) if used else None
+            own = own_gain(paper, target, baseline, used, step)
             note = (f"paper EBP (n = 10) over {source} ({refs['env_version'].iloc[0]}); the "
-                    f"paper's own gain on the same tasks: "
-                    f"{fmt(own.estimate if own else math.nan, 1)} %") + (
+                    f"paper's own gain on the same tasks: {fmt(own, 1)} %") + (
                 f"; left out (baseline mean <= 0): {' '.join(dropped)}" if dropped else "")
             add(f"b') paper EBP / outside TD3: {source}", cells, used, note)
     return pd.DataFrame(rows)
+
+
+def own_gain(paper, target, baseline, tasks, step) -> float:
+    """The paper's own average gain of target over baseline on these tasks (nan for none)."""
+    if not tasks:
+        return math.nan
+    return gain_from_summaries([((*paper_cell(paper, target, t, step), PAPER_N),
+                                 (*paper_cell(paper, baseline, t, step), PAPER_N))
+                                for t in tasks]).estimate
 
 
 def target_above_baseline(tidy, tasks, step, target="ebp", baseline="td3", min_seeds=5,

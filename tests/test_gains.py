@@ -149,3 +149,23 @@ def test_the_papers_td3_against_an_outside_one_is_welch_with_holm():
     assert out["welch_p"].tolist() == pytest.approx([hop, cheetah])
     assert out["holm_p"].tolist() == pytest.approx(stats.holm([hop, cheetah]).tolist())
     assert out["paper_is"].tolist() == ["consistent", "lower"]
+
+
+def test_way_b_again_on_the_tasks_with_the_minimum_of_seeds():
+    """While a task has 2-4 seeds, b) over every task says "too few seeds"; the same b) on the
+    tasks with 5 seeds follows beside it, with the paper's own gain on those tasks."""
+    hopper = [663, 605, 900, 700, 640]
+    tidy = tidy_of({("td3", "Hopper-v5"): hopper, ("td3", "Ant-v5"): [1000, 1200]})
+    paper = load_paper_results(PAPER)
+    out = gains.gain_three_ways(tidy, paper, ["Hopper-v5", "Ant-v5"], 200_000)
+    every, full = (out[out["way"] == w].iloc[0] for w in
+                   ("b) paper EBP / our TD3", "b) paper EBP / our TD3, the tasks with 5+ seeds"))
+    assert every["tasks"] == "Hopper-v5 Ant-v5" and every["evidence"].startswith("too few")
+    assert full["tasks"] == "Hopper-v5" and full["evidence"] == "enough"
+    assert full["gain"] == pytest.approx(100 * (2303 / np.mean(hopper) - 1))
+    assert f"same tasks: {100 * (2303 / 653 - 1):.1f} %" in full["cells"]
+    # every task at the minimum, or none: no second row
+    for values in ({("td3", "Hopper-v5"): hopper}, {("td3", "Ant-v5"): [1000, 1200]}):
+        ways = gains.gain_three_ways(tidy_of(values), paper, ["Hopper-v5", "Ant-v5"],
+                                     200_000)["way"]
+        assert not ways.str.contains("5\\+ seeds").any()
