@@ -11,6 +11,8 @@ import xml.etree.ElementTree as ET
 from collections import defaultdict
 from pathlib import Path
 
+from algorithms.io import write_text_atomic
+
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "tests" / "file_seconds.json"
 
@@ -35,5 +37,5 @@ if __name__ == "__main__":
     table = file_seconds(Path(sys.argv[1]))
     if not table:
         sys.exit(f"{sys.argv[1]}: no test case of a file under tests/")
-    OUT.write_text(json.dumps(table, indent=1) + "\n")
+    write_text_atomic(OUT, json.dumps(table, indent=1) + "\n")  # the house's one atomic write
     print(f"{OUT.name}: {len(table)} files, {sum(table.values()):.0f} s in all")
