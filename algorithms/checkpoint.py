@@ -272,7 +272,9 @@ def to_data(value, path="checkpoint"):
     nodes become tagged dicts (from_data undoes it); CheckpointError naming the path of
     anything else (an object, a function, a set), so nothing is written that cannot be read."""
     kind = type(value)
-    if kind in NATIVE or kind in (torch.Tensor, torch.nn.Parameter):
+    if kind in (torch.Tensor, torch.nn.Parameter):
+        return compact_tensor(value)
+    if kind in NATIVE:
         return value
     if kind is np.ndarray or isinstance(value, np.generic):
         array = np.asarray(value)
@@ -303,6 +305,15 @@ def to_data(value, path="checkpoint"):
             out._metadata = to_data(value._metadata, f"{path}._metadata")
         return out
     raise CheckpointError(f"cannot checkpoint {path}: {not_data(value)}")
+
+
+def compact_tensor(tensor):
+    """tensor itself, or a copy of just its elements where it views part of a larger storage:
+    torch.save writes a view's whole storage, so the filled slots [0, size) of a 1M-slot replay
+    buffer would otherwise be written as all 1M (468 MB for 10 Ant-v5 transitions)."""
+    if tensor.untyped_storage().nbytes() <= tensor.numel() * tensor.element_size():
+        return tensor
+    return tensor.detach().clone(memory_format=torch.contiguous_format)
 
 
 def _byte_tensor(array):

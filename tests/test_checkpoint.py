@@ -24,7 +24,10 @@ from algorithms.train import TrainingDiverged, TrainingInterrupted, train
 from tests.helpers import make_agent, random_batch, small_hp
 
 SMALL = {"ebp": {"cvae_hidden": 16}, "ebp_ddpg": {"cvae_hidden": 16},
-         "alh": {"hypothesis_dim": 8, "memory_hidden": 16}}
+         "alh": {"hypothesis_dim": 8, "memory_hidden": 16},
+         # the compiled search holds no state (tests/test_alh_nnpg.py compares it with the eager
+         # one); compiling it here cost 6-20 s of a worker's time
+         "nnpg": {"nn_compile": False}}
 
 
 def available(algo):
@@ -503,6 +506,36 @@ def test_compact_buffer_saves_most_of_the_next_observations():
         obs = nxt if (t + 1) % 1000 else np.zeros((1, 17), np.float32)
     size = lambda b: sum(v.numel() * v.element_size() for v in b.state_dict()["storage"].values())
     assert size(compact) < 0.6 * size(plain)
+
+
+@pytest.mark.parametrize("members", [1, 2])
+def test_a_checkpoint_file_holds_the_filled_slots_not_the_whole_capacity(tmp_path, members):
+    """A 2M-step run's buffer has 1M slots from step 0; torch.save of a view writes the view's
+    whole storage, so 10 Ant-v5 transitions were a 468 MB file. Through the real store: the file
+    grows with the filled slots (each holds obs + act + rew + not_done floats and a next-row index)
+    and restores the same buffer."""
+    obs_dim, act_dim, capacity = 105, 8, 1_000_000
+    sizes = {}
+    for fill in (10, 1000):
+        buffer = ReplayBuffer(members, obs_dim, act_dim, capacity, "cpu")
+        rng = np.random.default_rng(fill)
+        obs = rng.random((members, obs_dim))
+        for _ in range(fill):  # one episode: each next observation is the next slot's obs
+            nxt = rng.random((members, obs_dim))
+            buffer.add(obs, rng.random((members, act_dim)), rng.random(members), nxt,
+                       np.ones(members))
+            obs = nxt
+        store = ckpt.CheckpointStore(tmp_path / f"fill{fill}")
+        store.save({"replay": buffer.state_dict()}, fill, {})
+        meta = store.latest_meta()
+        sizes[fill] = meta["bytes"]
+        twin = ReplayBuffer(members, obs_dim, act_dim, capacity, "cpu")
+        twin.load_state_dict(store.load(meta)["replay"])
+        assert all(torch.equal(buffer.storage[k], twin.storage[k]) for k in buffer.storage)
+        assert torch.equal(buffer.next_index, twin.next_index)
+    per_slot = (obs_dim + act_dim + 2) * 4 + 4 + 1  # floats, next-row index, is-final flag
+    assert sizes[10] < 100_000 * members  # was 468 MB per member
+    assert 0.95 <= (sizes[1000] - sizes[10]) / (990 * members * per_slot) < 1.1
 
 
 # ---- files from others are data: the checkpoint format ---------------------------------------------

@@ -4,9 +4,10 @@ import shlex
 import subprocess
 import sys
 
+import pytest
 import yaml
 
-from tests.test_workflow import ENV, PROFILE_NOTICE, ROOT, SNAKEMAKE, job_counts, snakemake
+from tests.test_workflow import ENV, ROOT, SNAKEMAKE, job_counts, snakemake
 
 DOC = ROOT / "docs" / "config.md"
 
@@ -88,14 +89,18 @@ def test_builtin_and_plugin_names_need_no_variant_definition(tmp_path):
 
 
 def test_an_undefined_name_says_how_to_define_it_in_one_line(tmp_path):
-    cfg = {"experiments": {"e": {"variants": ["td3", "td3-fast"], "tasks": ["Hopper-v5"],
+    """In-process through the plan (the line reaches the user through Snakemake as every plan
+    error does: tests/test_workflow.py, test_a_bad_config_stops_snakemake_with_one_line...)."""
+    from workflow.plan import Plan, PlanError
+
+    cfg = {"results": str(tmp_path / "results"),
+           "experiments": {"e": {"variants": ["td3", "td3-fast"], "tasks": ["Hopper-v5"],
                                  "seeds": [0], "budget": {"steps": 100, "eval_every": 50}}}}
-    (tmp_path / "wd").mkdir()
-    result = _dry_run(tmp_path, cfg)
-    lines = [x for x in (result.stdout + result.stderr).splitlines()
-             if x.strip() and x != PROFILE_NOTICE]
-    assert result.returncode != 0
-    assert len(lines) == 1, lines
-    assert lines[0].startswith("config error: experiment 'e': unknown variant 'td3-fast'; "
-                               "defined variants: td3. A built-in algorithm (ddpg, td3,")
-    assert "`td3-fast: {algo: td3, set: {policy_freq: 1}}`" in lines[0]
+    with pytest.raises(PlanError) as err:
+        Plan(cfg)
+    line = str(err.value)
+    assert "\n" not in line
+    assert line.startswith("experiment 'e': unknown variant 'td3-fast'; defined variants: td3. "
+                           "A built-in algorithm (ddpg, td3,")
+    assert "`td3-fast: {algo: td3, set: {policy_freq: 1}}`" in line
+    assert not (tmp_path / "results").exists()

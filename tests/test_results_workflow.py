@@ -136,7 +136,9 @@ def test_outside_curves_join_the_tables_and_the_probability_of_improvement(grid,
     experiments = {"e": {**CONFIG["experiments"]["e"], "curves": ["zoo"]}}
     config = write_config(wd, imports=[str(grid / "results" / "export" / "bundle.zip")],
                           curves=["zoo.yaml"], experiments=experiments)
-    run_ok("all", f"--configfile={config}", workdir=wd)
+    # what is checked below, asked for alone: no other table or figure job
+    run_ok("results/figures/probability_of_improvement.csv", "results/tables/e_results.md",
+           f"--configfile={config}", workdir=wd)
     poi = pd.read_csv(wd / "results" / "figures" / "probability_of_improvement.csv")
     assert "sac@zoo" in set(poi["baseline"])
     table = (wd / "results" / "tables" / "e_results.md").read_text()

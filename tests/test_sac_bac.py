@@ -60,6 +60,10 @@ def test_tanh_log_prob_matches_torch_distributions():
 
 
 def test_actor_sample_matches_torch_distributions():
+    # seeded: the reference inverts the float32 action (atanh), which loses digits where tanh
+    # saturates: 3 of 3000 seeds fell outside the tolerance, as the unseeded global generator did
+    # once after the other tests in one process (the float64 test above checks the formula)
+    torch.manual_seed(0)
     scale, bias = torch.tensor([1.0, 2.0, 0.5]), torch.tensor([0.0, 1.0, -0.5])
     actor = GaussianActor(nets.MLP(2, [4, 8, 8, 6]), 3, scale, bias)
     obs, noise = torch.randn(2, 7, 4), torch.randn(2, 7, 3)

@@ -9,6 +9,13 @@ then the training loop's checkpoint path: CheckpointStore.save (torch.save, fsyn
 rename) and load (sha256, torch.load, restore into a fresh agent and buffer). Prints bytes
 (agent / replay / file), seconds, and the buffer's in-memory size and add() / sample() cost.
 The replay buffer dominates; the compact layout stores each observation once.
+
+    python studies/performance/checkpoint_cost.py --capacity 1e6 --fill 5e4 [--task Ant-v5]
+
+A buffer of `--capacity` slots filled to `fill` by add() (a run's buffer before it wraps: a
+2M-step run has 1M slots from step 0): the file as written (the filled slots) beside the file
+when every tensor is written as torch.save writes a view, with its whole storage (what the files
+were until 2026-12-23, algorithms/checkpoint.py, compact_tensor).
 """
 import argparse
 import shutil
@@ -70,6 +77,8 @@ def main():
     parser.add_argument("--members", type=int, default=1)
     parser.add_argument("--fill", type=float, nargs="+", default=[1e5, 1e6])
     parser.add_argument("--episode", type=int, default=1000)
+    parser.add_argument("--capacity", type=float, default=None,
+                        help="slots of a buffer filled to each --fill by add() (default: fill, full)")
     parser.add_argument("--dir", default=None, help="where to write (default: a temp folder)")
     parser.add_argument("--threads", type=int, default=1)
     args = parser.parse_args()
@@ -81,9 +90,12 @@ def main():
     root = Path(tempfile.mkdtemp(prefix="ckpt_cost_", dir=args.dir))
     print(f"{args.algo} on {args.task} (obs {obs_dim}, act {act_dim}), {args.members} member(s), "
           f"torch {torch.__version__}, writing to {root}")
-    print(f"{'fill':>9} {'layout':>8} {'memory MiB':>10} {'agent MiB':>9} {'replay MiB':>10} "
-          f"{'file MiB':>8} {'save s':>7} {'load s':>7} {'add us':>7} {'sample us':>10}")
     try:
+        if args.capacity is not None:
+            partly_filled(args, obs_dim, act_dim, root)
+            return
+        print(f"{'fill':>9} {'layout':>8} {'memory MiB':>10} {'agent MiB':>9} {'replay MiB':>10} "
+              f"{'file MiB':>8} {'save s':>7} {'load s':>7} {'add us':>7} {'sample us':>10}")
         for fill in map(int, args.fill):
             for compact in (False, True):
                 gen = torch.Generator().manual_seed(0)
@@ -125,6 +137,40 @@ def main():
                 store.remove()
     finally:
         shutil.rmtree(root, ignore_errors=True)
+
+
+def partly_filled(args, obs_dim, act_dim, root):
+    """File bytes of a buffer of args.capacity slots filled to each fill, as written and as
+    written with views whole (ckpt.compact_tensor off), side by side."""
+    capacity = int(args.capacity)
+    print(f"{'capacity':>9} {'fill':>9} {'file MiB':>9} {'save s':>7} {'views whole MiB':>15} "
+          f"{'save s':>7} {'bytes ratio':>11}")
+    for fill in map(int, args.fill):
+        buffer = ReplayBuffer(args.members, obs_dim, act_dim, capacity, "cpu")
+        rng = np.random.default_rng(0)
+        obs = rng.standard_normal((args.members, obs_dim), dtype=np.float32)
+        act = np.zeros((args.members, act_dim), np.float32)
+        rew, nd = np.zeros(args.members, np.float32), np.ones(args.members, np.float32)
+        for t in range(fill):
+            nxt = rng.standard_normal((args.members, obs_dim), dtype=np.float32)
+            buffer.add(obs, act, rew, nxt, nd)
+            obs = nxt if (t + 1) % args.episode else rng.standard_normal(
+                (args.members, obs_dim), dtype=np.float32)
+        sizes = []
+        for whole in (False, True):
+            store = ckpt.CheckpointStore(root / f"{fill}_{int(whole)}")
+            original = ckpt.compact_tensor
+            if whole:
+                ckpt.compact_tensor = lambda tensor: tensor
+            try:
+                record = store.save({"replay": buffer.state_dict()}, fill, {})
+                sizes.append((record["bytes"], record["seconds"]))
+            finally:
+                ckpt.compact_tensor = original
+            store.remove()
+        (ours, ours_s), (whole, whole_s) = sizes
+        print(f"{capacity:>9} {fill:>9} {ours / 2**20:>9.1f} {ours_s:>7.2f} {whole / 2**20:>15.1f} "
+              f"{whole_s:>7.2f} {whole / ours:>11.1f}", flush=True)
 
 
 if __name__ == "__main__":
