@@ -311,7 +311,8 @@ def compact_tensor(tensor):
     """tensor itself, or a copy of just its elements where it views part of a larger storage:
     torch.save writes a view's whole storage, so the filled slots [0, size) of a 1M-slot replay
     buffer would otherwise be written as all 1M (468 MB for 10 Ant-v5 transitions)."""
-    if tensor.untyped_storage().nbytes() <= tensor.numel() * tensor.element_size():
+    if tensor.layout != torch.strided \
+            or tensor.untyped_storage().nbytes() <= tensor.numel() * tensor.element_size():
         return tensor
     return tensor.detach().clone(memory_format=torch.contiguous_format)
 
