@@ -308,13 +308,27 @@ def to_data(value, path="checkpoint"):
 
 
 def compact_tensor(tensor):
-    """tensor itself, or a copy of just its elements where it views part of a larger storage:
+    """tensor itself, or, where it views part of a larger storage, a tensor of just its elements:
     torch.save writes a view's whole storage, so the filled slots [0, size) of a 1M-slot replay
-    buffer would otherwise be written as all 1M (468 MB for 10 Ant-v5 transitions)."""
-    if tensor.layout != torch.strided \
-            or tensor.untyped_storage().nbytes() <= tensor.numel() * tensor.element_size():
+    buffer on the CPU were written as all 1M (468 MB for 10 Ant-v5 transitions). A contiguous
+    view gets a narrowed storage over the same memory (no copy: a checkpoint of a large buffer
+    costs no second buffer in memory); any other view is copied. Parameters stay Parameters and
+    requires_grad is kept; tensors of one payload that shared a storage are saved apart."""
+    if tensor.layout != torch.strided:
         return tensor
-    return tensor.detach().clone(memory_format=torch.contiguous_format)
+    needed = tensor.numel() * tensor.element_size()
+    storage = tensor.untyped_storage()
+    if storage.nbytes() <= needed:
+        return tensor
+    if tensor.is_contiguous():
+        begin = tensor.storage_offset() * tensor.element_size()
+        out = torch.empty(0, dtype=tensor.dtype, device=tensor.device).set_(
+            storage[begin:begin + needed], 0, tensor.shape)
+    else:
+        out = tensor.detach().clone(memory_format=torch.contiguous_format)
+    if isinstance(tensor, torch.nn.Parameter):
+        return torch.nn.Parameter(out, requires_grad=tensor.requires_grad)
+    return out.requires_grad_(tensor.requires_grad)
 
 
 def _byte_tensor(array):

@@ -511,10 +511,10 @@ def test_compact_buffer_saves_most_of_the_next_observations():
 @pytest.mark.parametrize("members", [1, 2])
 def test_a_checkpoint_file_holds_the_filled_slots_not_the_whole_capacity(tmp_path, members):
     """A 2M-step run's buffer has 1M slots from step 0; torch.save of a view writes the view's
-    whole storage, so 10 Ant-v5 transitions were a 468 MB file. Through the real store: the file
-    grows with the filled slots (each holds obs + act + rew + not_done floats and a next-row index)
-    and restores the same buffer."""
-    obs_dim, act_dim, capacity = 105, 8, 1_000_000
+    whole storage, so 10 Ant-v5 transitions were a 468 MB file (here 100K slots: 46 MB per
+    member). Through the real store: the file grows with the filled slots (each holds obs + act +
+    rew + not_done floats, a next-row index and a flag) and restores the same buffer."""
+    obs_dim, act_dim, capacity = 105, 8, 100_000
     sizes = {}
     for fill in (10, 1000):
         buffer = ReplayBuffer(members, obs_dim, act_dim, capacity, "cpu")
@@ -534,7 +534,7 @@ def test_a_checkpoint_file_holds_the_filled_slots_not_the_whole_capacity(tmp_pat
         assert all(torch.equal(buffer.storage[k], twin.storage[k]) for k in buffer.storage)
         assert torch.equal(buffer.next_index, twin.next_index)
     per_slot = (obs_dim + act_dim + 2) * 4 + 4 + 1  # floats, next-row index, is-final flag
-    assert sizes[10] < 100_000 * members  # was 468 MB per member
+    assert sizes[10] < 100_000 * members  # was 46 MB per member
     assert 0.95 <= (sizes[1000] - sizes[10]) / (990 * members * per_slot) < 1.1
 
 
