@@ -141,7 +141,10 @@ def baseline_vs_paper(tidy, paper, tasks, step, baseline="td3", versions=None, o
         if len(ours):
             iv = stats.mean_interval([ours])
             row.update(ours_mean=iv.estimate, ours_low=iv.low, ours_high=iv.high)
-        if cell and len(ours) > 1:
+        # no spread on either side (InvertedPendulum: every seed at the 1000 cap): Welch's t is
+        # 0/0, so the verdict compares the two values themselves
+        row["no_spread"] = bool(cell and len(ours) > 1 and cell[1] == 0 and np.ptp(ours) == 0)
+        if cell and len(ours) > 1 and not row["no_spread"]:
             t, p, _ = stats.welch_against_stats(ours, cell[0], cell[1], PAPER_N)
             row.update(welch_t=t, welch_p=p)
         row["version_change"] = (versions or {}).get(task, "")
@@ -197,6 +200,11 @@ def _paper_verdict(row, min_seeds) -> str:
         return "no paper cell"
     if row["ours_n"] < min_seeds:
         return f"inconclusive ({seeds_text(row['ours_n'])} < {min_seeds})"
+    if row.get("no_spread"):
+        if row["ours_mean"] == row["paper_mean"]:
+            return "the same value (no spread on either side)"
+        side = "higher" if row["ours_mean"] > row["paper_mean"] else "lower"
+        return f"ours {side} (no spread on either side)"
     if row["holm_p"] <= 0.05:
         return "ours higher" if row["ours_mean"] > row["paper_mean"] else "ours lower"
     return "consistent"

@@ -78,6 +78,28 @@ def test_baseline_against_the_paper_is_welch_from_summaries_with_holm():
     assert (lo, hi) == pytest.approx((x.mean() - half, x.mean() + half))
 
 
+@pytest.mark.parametrize("ours, verdict", [
+    ([1000] * 5, "the same value (no spread on either side)"),
+    ([990] * 5, "ours lower (no spread on either side)"),
+    ([1000, 1000, 1000, 1000, 990], "consistent"),  # our spread: Welch on it alone
+    ([1000] * 3, "inconclusive (3 seeds < 5)"),
+])
+def test_no_spread_on_either_side_compares_the_values(ours, verdict):
+    """InvertedPendulum: the paper's TD3 is 1000 +- 0 at 200K, and every seed of ours may be at
+    the 1000 cap too; Welch's t is then 0/0, so no p enters Holm and the verdict compares the
+    values. One seed at 990: mean 998, std sqrt(20), se 2, t = -1 with df = 4 (the paper side has
+    no variance), p = 2 sf(1, 4) = 0.374."""
+    paper = load_paper_results(PAPER)
+    out = gains.baseline_vs_paper(tidy_of({("td3", "InvertedPendulum-v5"): ours}), paper,
+                                  ["InvertedPendulum-v5"], 200_000, min_seeds=5)
+    row = out.iloc[0]
+    assert row["verdict"] == verdict
+    if len(set(ours)) == 1:
+        assert np.isnan(row["welch_p"]) and np.isnan(row["holm_p"])
+    else:
+        assert row["welch_p"] == pytest.approx(2 * st.t.sf(1.0, 4))
+
+
 @pytest.mark.parametrize("ebp, verdict", [
     ([2300, 2400, 2200, 2500, 2350], "supported"),
     ([300, 350, 250, 320, 310], "contradicted"),
