@@ -1,5 +1,17 @@
-"""The stages a run may pause at short of its budget (`until`, docs/checkpoint.md "Stages").
-No torch here: the CLI and the plan check a stage before any work starts."""
+"""The stages a run may pause at short of its budget (`until`, docs/checkpoint.md "Stages"),
+and the state a run's record (run.json) says it is in. No torch here: the CLI and the plan
+check a stage before any work starts, and the status command and the tidy table read states."""
+
+
+def recorded_state(record):
+    """run.json's `status`, except that a run recorded as "running" with an `interrupted` entry
+    is "stopped": a signal (SIGTERM / SIGINT) ended its process after a checkpoint, and a rerun
+    of its command resumes it (docs/checkpoint.md, "Stopping one job by hand"). None where the
+    record has no status."""
+    status = record.get("status")
+    if status == "running" and isinstance(record.get("interrupted"), dict):
+        return "stopped"
+    return status
 
 
 def stage_error(until, hp):

@@ -24,6 +24,7 @@ from pathlib import Path
 import yaml
 
 from algorithms.run_identity import budget_tag  # the plan's own budget folder names
+from algorithms.stages import recorded_state
 
 REPO = Path(__file__).resolve().parents[1]
 STATES = ("finished", "running", "paused", "stopped", "failed", "diverged", "unreadable",
@@ -48,9 +49,7 @@ def read_run(seed_dir: Path) -> dict:
                 "detail": "run.json is not valid JSON (caught mid-write, or corrupt)"}
     if not isinstance(record, dict):
         return {"state": "unreadable", "record": None, "detail": "run.json holds no record"}
-    status = record.get("status")
-    if status == "running" and isinstance(record.get("interrupted"), dict):
-        status = "stopped"  # checkpointed on SIGTERM / SIGINT; resumes on a rerun
+    status = recorded_state(record)
     if status not in STATES:
         return {"state": "unreadable", "record": record,
                 "detail": f"run.json has an unknown status {status!r}"}

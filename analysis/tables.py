@@ -75,8 +75,8 @@ def _missing_reason(runs: pd.DataFrame, seed: int, step: int) -> str:
     budget = rows["budget"].iloc[0]
     budget = int(budget) if budget is not None and np.isfinite(budget) else last
     if step > last:
-        if status == "running":
-            return f"running, at {last}"
+        if status in ("running", "stopped"):
+            return f"{status}, at {last}"
         if status == "diverged":
             at = rows["diverged_at"].iloc[0] if "diverged_at" in rows else math.nan
             return f"diverged at {int(at) if np.isfinite(at) else last}"

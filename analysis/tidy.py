@@ -20,6 +20,8 @@ from pathlib import Path
 
 import pandas as pd
 
+from algorithms.stages import recorded_state
+
 from .io import is_file, read_bytes, write_text
 
 log = logging.getLogger(__name__)
@@ -27,7 +29,7 @@ log = logging.getLogger(__name__)
 RECORD_KEYS = ["experiment", "suite", "task", "variant", "algo", "seed"]
 EVAL_REQUIRED = ["step", "return_mean"]
 # paused: stopped at a stage short of its budget (`until`), its checkpoint kept to go on
-STATUSES = ("running", "paused", "finished", "diverged", "failed")
+STATUSES = ("running", "stopped", "paused", "finished", "diverged", "failed")
 TIDY_COLUMNS = RECORD_KEYS + ["step", "return", "return_std", "wall_s", "status", "diverged",
                               "budget", "run_dir", "diverged_at", "source", "commit"]
 
@@ -126,7 +128,7 @@ def _run_meta(rec: dict, problems: list) -> dict:
     """run.json's status and budget for one record; raises RunFileError if unusable."""
     run = read_run_json(rec["run_dir"] / "run.json")
     path = rec["run_dir"] / "run.json"
-    status = run.get("status")
+    status = recorded_state(run)
     if status not in STATUSES:
         _report(problems, f"WARNING {path}: status {status!r} is not one of "
                           f"{', '.join(STATUSES)}; kept as 'unknown'")
@@ -163,7 +165,7 @@ def _cut_at(table, meta, max_step):
     run = meta["run"]
     divergence = run.get("divergence") if isinstance(run.get("divergence"), dict) else {}
     status = meta["status"]
-    if status in ("diverged", "failed", "running", "paused"):
+    if status in ("diverged", "failed", "running", "stopped", "paused"):
         reached = status != "diverged" and (run.get("steps_done") or 0) >= max_step
         if (status == "diverged" and divergence.get("step", math.inf) > max_step) or reached:
             status = "finished"

@@ -113,6 +113,28 @@ def test_diverged_run_is_kept_and_flagged(tmp_path):
     assert "diverged" in cells.iloc[0]["note"]
 
 
+def test_a_run_stopped_by_a_signal_reads_stopped_not_running(tmp_path):
+    """run.json "running" with an `interrupted` entry (SIGTERM after a checkpoint; a rerun
+    resumes it) is "stopped" in the tidy table, the per-seed table and the results cell's note,
+    as the status command and the plan read it (algorithms.stages.recorded_state)."""
+    from algorithms.stages import recorded_state
+
+    stopped = make_run(tmp_path, HC, "ebp", 0, STEPS[:2], [0.0, 5.0], status="running",
+                       budget=200000, interrupted={"signal": "SIGTERM", "step": 100200})
+    running = make_run(tmp_path, HC, "ebp", 1, STEPS[:2], [0.0, 6.0], status="running",
+                       budget=200000)
+    frame = tidy.load_runs([stopped, running])
+    assert dict(frame.groupby("seed")["status"].first()) == {0: "stopped", 1: "running"}
+    per_seed = tables.per_seed_table(frame, tmp_path / "per_seed")
+    assert list(per_seed["status"]) == ["stopped", "running"]
+    note = tables.results_cells(frame, [200000], ["ebp"], [HC]).iloc[0]["note"]
+    assert "stopped, at 100000" in note and "running, at 100000" in note
+    assert recorded_state({"status": "running"}) == "running"
+    assert recorded_state({"status": "running", "interrupted": None}) == "running"
+    assert recorded_state({"status": "paused", "interrupted": {"signal": "SIGINT"}}) == "paused"
+    assert recorded_state({}) is None
+
+
 def test_divergence_step_failed_runs_and_lacking_seeds_are_named(tmp_path):
     """The cell names the step the run diverged at (run.json), not its last evaluation; failed
     and diverged runs are in the problems; the cell counts the config's seeds that lack runs."""

@@ -16,7 +16,7 @@ import envs  # noqa: E402
 from algorithms import registry, tracking  # noqa: E402
 from algorithms.run_identity import BUDGET_KEYS  # noqa: E402  one run identity
 from algorithms.run_identity import budget_tag as run_identity_budget_tag  # noqa: E402
-from algorithms.stages import stage_error  # noqa: E402
+from algorithms.stages import recorded_state, stage_error  # noqa: E402
 from analysis.io import split_bundle_path  # noqa: E402
 from analysis.names import QCVAE_ALGOS  # noqa: E402
 
@@ -484,7 +484,7 @@ class Plan:
             if not isinstance(record, dict):
                 continue
             records[seed_dir] = record
-            if record.get("status") == "running" and isinstance(record.get("interrupted"), dict):
+            if recorded_state(record) == "stopped":
                 stopped.append((seed_dir, record["interrupted"]))
             cell = self.cells[(task, canon, tag)]
             table = self.algo_tables.get(cell["algo"])

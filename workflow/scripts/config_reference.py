@@ -60,7 +60,7 @@ experiments:
 - **Jobs.** `--cores 2` runs two training jobs at once, each with `train.threads` cores. `--cores
   1` (or `-j1`) runs one at a time. `train.seeds_per_job` trains that many seeds in one process.
 - **Watching.** `python -m analysis.status --configfile my.yaml` (or `make status`) prints what
-  is finished, running, paused, failed, diverged and missing (README.md, "Watching a grid").
+  is finished, running, paused, stopped, failed, diverged and missing (README.md, "Watching a grid").
 
 ## Two configs to copy
 
