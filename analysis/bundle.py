@@ -38,6 +38,7 @@ from pathlib import Path
 
 from algorithms import run_identity as run_identity_module
 from algorithms.io import git_commit, write_atomic
+from algorithms.stages import recorded_state
 
 from .io import BUNDLE_SEP
 
@@ -533,7 +534,7 @@ def _bundle_run(bundle, entry, run_jsons, where) -> BundleRun:
             if f"{folder}/{n}" in bundle.manifest["files"]}
     algo = run["algo"]
     return BundleRun(bundle, folder, run.get("task", parts[0]), parts[1], run["seed"], algo,
-                     recorded_hyperparams(algo, run.get("hyperparams")), str(run.get("status")),
+                     recorded_hyperparams(algo, run.get("hyperparams")), str(recorded_state(run)),
                      content_digest(shas), entry.get("benchmark"))
 
 

@@ -93,6 +93,8 @@ def gain_from_summaries(cells, confidence=stats.CONFIDENCE) -> stats.Interval:
     if not np.all(np.isfinite(var)) or np.any(dfs < 1):
         return stats.Interval(est, math.nan, math.nan, math.nan, math.nan, n_min, method)
     total = var.sum()
+    if total == 0:  # no spread in any cell: the gain is exact (df would be 0/0)
+        return stats.Interval(est, est, est, 0.0, math.inf, n_min, method)
     df = total ** 2 / np.sum(var ** 2 / dfs)
     half = st.t.ppf(0.5 + confidence / 2, df) * math.sqrt(total)
     return stats.Interval(est, est - half, est + half, math.sqrt(total), float(df), n_min, method)
@@ -201,7 +203,7 @@ def _paper_verdict(row, min_seeds) -> str:
     if row["ours_n"] < min_seeds:
         return f"inconclusive ({seeds_text(row['ours_n'])} < {min_seeds})"
     if row.get("no_spread"):
-        if row["ours_mean"] == row["paper_mean"]:
+        if abs(row["ours_mean"] - row["paper_mean"]) <= 0.5:  # the paper's cells are rounded
             return "the same value (no spread on either side)"
         side = "higher" if row["ours_mean"] > row["paper_mean"] else "lower"
         return f"ours {side} (no spread on either side)"
@@ -301,6 +303,7 @@ def target_above_baseline(tidy, tasks, step, target="ebp", baseline="td3", min_s
         row = {"task": task, "step": step, "target_n": len(x), "baseline_n": len(y),
                "difference": math.nan, "low": math.nan, "high": math.nan,
                "method": "Welch t (independent seeds)", "seeds_for_80pct_power": None}
+        no_spread = len(x) > 1 and len(y) > 1 and np.ptp(x) == 0 and np.ptp(y) == 0
         if len(x) > 1 and len(y) > 1:
             iv = stats.difference_interval([x], [y])
             row.update(difference=iv.estimate, low=iv.low, high=iv.high)
@@ -314,6 +317,10 @@ def target_above_baseline(tidy, tasks, step, target="ebp", baseline="td3", min_s
             row["verdict"] = "not run"
         elif n < need:
             row["verdict"] = f"inconclusive ({seeds_text(n)} < {need})"
+        elif no_spread:  # a zero-width interval: every seed of each at one value
+            row["verdict"] = ("no difference" if row["difference"] == 0 else
+                              "supported" if row["difference"] > 0 else "contradicted") \
+                + " (no spread on either side)"
         elif row["low"] > 0:
             row["verdict"] = "supported"
         elif row["high"] < 0:

@@ -21,6 +21,8 @@ from pathlib import Path
 
 import yaml
 
+from algorithms.stages import recorded_state
+
 from .io import read_bytes, write_text
 
 KIND_CAPTIONS = {
@@ -221,7 +223,7 @@ def provenance(run_jsons) -> dict:
         commits[str(run.get("git_commit"))[:12]] += 1
         versions[json.dumps(run.get("versions", {}), sort_keys=True)] += 1
         devices[str(run.get("device"))] += 1
-        statuses[str(run.get("status"))] += 1
+        statuses[str(recorded_state(run))] += 1
     return {"runs": sum(statuses.values()), "commits": dict(commits), "devices": dict(devices),
             "statuses": dict(statuses),
             "versions": [{**json.loads(v), "runs": n} for v, n in versions.items()]}

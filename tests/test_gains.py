@@ -81,6 +81,7 @@ def test_baseline_against_the_paper_is_welch_from_summaries_with_holm():
 @pytest.mark.parametrize("ours, verdict", [
     ([1000] * 5, "the same value (no spread on either side)"),
     ([990] * 5, "ours lower (no spread on either side)"),
+    ([999.7] * 5, "the same value (no spread on either side)"),  # the paper's cells are rounded
     ([1000, 1000, 1000, 1000, 990], "consistent"),  # our spread: Welch on it alone
     ([1000] * 3, "inconclusive (3 seeds < 5)"),
 ])
@@ -120,6 +121,25 @@ def test_ebp_above_td3_per_task(ebp, verdict):
     if len(ebp) == 5:
         iv = stats.difference_interval([ebp], [td3])
         assert (out["low"], out["high"]) == pytest.approx((iv.low, iv.high))
+
+
+@pytest.mark.parametrize("ebp, td3, verdict", [
+    ([1000] * 5, [1000] * 5, "no difference (no spread on either side)"),
+    ([1000] * 5, [990] * 5, "supported (no spread on either side)"),
+    ([990] * 5, [1000] * 5, "contradicted (no spread on either side)"),
+    ([1000] * 5, [1000, 1000, 1000, 1000, 990], "inconclusive (interval contains 0)"),
+])
+def test_ebp_above_td3_without_spread_says_so(ebp, td3, verdict):
+    """InvertedPendulum: both at the 1000 cap on every seed gives a zero-width interval; the
+    verdict says there was no spread rather than reading [0, 0] as an inconclusive interval."""
+    tidy = tidy_of({("ebp", "InvertedPendulum-v5"): ebp, ("td3", "InvertedPendulum-v5"): td3})
+    out = gains.target_above_baseline(tidy, ["InvertedPendulum-v5"], 200_000, min_seeds=5)
+    assert out.iloc[0]["verdict"] == verdict
+
+
+def test_a_gain_over_cells_without_spread_is_exact():
+    out = gains.gain_from_summaries([((1000.0, 0.0, 5), (800.0, 0.0, 5))])
+    assert (out.estimate, out.low, out.high, out.se) == pytest.approx((25.0, 25.0, 25.0, 0.0))
 
 
 def test_the_table_kind_writes_its_files(tmp_path):
