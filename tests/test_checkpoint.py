@@ -26,7 +26,7 @@ from tests.helpers import make_agent, random_batch, small_hp
 SMALL = {"ebp": {"cvae_hidden": 16}, "ebp_ddpg": {"cvae_hidden": 16},
          "alh": {"hypothesis_dim": 8, "memory_hidden": 16},
          # the compiled search holds no state (tests/test_alh_nnpg.py compares it with the eager
-         # one); compiling it here cost 6-20 s of a worker's time
+         # one and compiles it there)
          "nnpg": {"nn_compile": False}}
 
 
