@@ -145,7 +145,7 @@ def baseline_vs_paper(tidy, paper, tasks, step, baseline="td3", versions=None, o
             row.update(ours_mean=iv.estimate, ours_low=iv.low, ours_high=iv.high)
         # no spread on either side (InvertedPendulum: every seed at the 1000 cap): Welch's t is
         # 0/0, so the verdict compares the two values themselves
-        row["no_spread"] = bool(cell and len(ours) > 1 and cell[1] == 0 and np.ptp(ours) == 0)
+        row["no_spread"] = bool(cell and cell[1] == 0 and _without_spread(ours))
         if cell and len(ours) > 1 and not row["no_spread"]:
             t, p, _ = stats.welch_against_stats(ours, cell[0], cell[1], PAPER_N)
             row.update(welch_t=t, welch_p=p)
@@ -193,6 +193,12 @@ def paper_vs_outside(paper, outside, tasks, step, baseline="td3") -> pd.DataFram
                                  for _, r in frame.iterrows()]
             rows.append(frame)
     return pd.concat(rows, ignore_index=True) if rows else pd.DataFrame()
+
+
+def _without_spread(values) -> bool:
+    """Two or more per-seed values, all one value: an interval of width 0, a Welch t of 0/0
+    where the other side has none either."""
+    return len(values) > 1 and np.ptp(values) == 0
 
 
 def _paper_verdict(row, min_seeds) -> str:
@@ -303,7 +309,7 @@ def target_above_baseline(tidy, tasks, step, target="ebp", baseline="td3", min_s
         row = {"task": task, "step": step, "target_n": len(x), "baseline_n": len(y),
                "difference": math.nan, "low": math.nan, "high": math.nan,
                "method": "Welch t (independent seeds)", "seeds_for_80pct_power": None}
-        no_spread = len(x) > 1 and len(y) > 1 and np.ptp(x) == 0 and np.ptp(y) == 0
+        no_spread = _without_spread(x) and _without_spread(y)
         if len(x) > 1 and len(y) > 1:
             iv = stats.difference_interval([x], [y])
             row.update(difference=iv.estimate, low=iv.low, high=iv.high)
