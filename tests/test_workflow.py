@@ -17,6 +17,7 @@ from pathlib import Path
 import pytest
 import yaml
 
+from tests import snakemake_fork
 from tests.test_plan import BAD_CONFIGS, BUNDLES, _bad, hand_bundles, minimal_config
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -50,8 +51,10 @@ PROFILE_NOTICE = ("Using workflow specific profile profiles/default for setting 
 
 
 def snakemake(*args, workdir, timeout=300):
+    """`snakemake -s Snakefile --directory workdir ARGS` as subprocess.run would run it, made by a
+    fork of a process that has imported Snakemake once (tests/snakemake_fork.py)."""
     cmd = [str(SNAKEMAKE), "-s", str(ROOT / "Snakefile"), "--directory", str(workdir), *args]
-    return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=ENV)
+    return snakemake_fork.run(cmd, env=ENV, timeout=timeout)
 
 
 def job_counts(stdout: str) -> dict:
