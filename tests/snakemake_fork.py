@@ -89,14 +89,14 @@ def _main(argv, cwd, env, out, err):
         os._exit(code)
 
 
-def run(argv, env, timeout):
-    """`subprocess.run(argv, capture_output=True, text=True, timeout=timeout, env=env)` for a
+def run(argv, env, timeout, cwd=None):
+    """`subprocess.run(argv, capture_output=True, text=True, timeout=timeout, env=env, cwd=cwd)` for a
     `snakemake` command line, made by a fork of the warm process: a CompletedProcess, or
     subprocess.TimeoutExpired after killing the fork's whole session."""
     context = _forkserver(env)
     with tempfile.TemporaryDirectory(prefix="snakemake_fork_") as tmp:
         out, err = Path(tmp) / "stdout", Path(tmp) / "stderr"
-        process = context.Process(target=_main, args=(list(map(str, argv)), os.getcwd(), env,
+        process = context.Process(target=_main, args=(list(map(str, argv)), str(cwd or os.getcwd()), env,
                                                       str(out), str(err)))
         process.start()
         process.join(timeout)

@@ -17,6 +17,7 @@ from algorithms import tracking
 from algorithms.run_guard import RunLock, seed_lock_name
 from algorithms.train import TrainingInterrupted, train
 from tests.helpers import small_hp
+from tests import snakemake_fork
 from tests.test_workflow import snakemake_env
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -270,11 +271,13 @@ def dry_run(folder, train_section, env=None):
         "variants: {td3: {algo: td3}}\n"
         "experiments:\n  e: {variants: [td3], tasks: [ToyEnv], seeds: [0],\n"
         "      budget: {steps: 100, eval_every: 50}, figures: [learning_curves]}\n")
-    env = env or snakemake_env()
-    return subprocess.run([str(Path(sys.executable).parent / "snakemake"), "-s",
-                           str(ROOT / "Snakefile"), "--directory", str(folder / "wd"), "all",
-                           "-n", "-p", "--cores", "1", f"--configfile={config}"],
-                          capture_output=True, text=True, timeout=300, env=env)
+    argv = [str(Path(sys.executable).parent / "snakemake"), "-s", str(ROOT / "Snakefile"),
+            "--directory", str(folder / "wd"), "all", "-n", "-p", "--cores", "1",
+            f"--configfile={config}"]
+    if env is None:
+        return snakemake_fork.run(argv, env=snakemake_env(), timeout=300)
+    # an environment that acts at start-up (without_package's sitecustomize): a real process
+    return subprocess.run(argv, capture_output=True, text=True, timeout=300, env=env)
 
 
 def dry_run_commands(folder, train_section):
