@@ -62,7 +62,7 @@ def _forkserver(env):
 
 
 def _main(argv, cwd, env, out, err):
-    """In the fork: a session of its own (a timeout kills it with its jobs), the test's
+    """In the fork: a process group of its own (setsid; a timeout kills it with its jobs), the test's
     environment and folder, stdout and stderr into files, then Snakemake's main."""
     os.setsid()
     os.environ.clear()
@@ -92,7 +92,7 @@ def _main(argv, cwd, env, out, err):
 def run(argv, env, timeout, cwd=None):
     """`subprocess.run(argv, capture_output=True, text=True, timeout=timeout, env=env, cwd=cwd)` for a
     `snakemake` command line, made by a fork of the warm process: a CompletedProcess, or
-    subprocess.TimeoutExpired after killing the fork's whole session."""
+    subprocess.TimeoutExpired after killing the fork's whole process group."""
     context = _forkserver(env)
     with tempfile.TemporaryDirectory(prefix="snakemake_fork_") as tmp:
         out, err = Path(tmp) / "stdout", Path(tmp) / "stderr"
