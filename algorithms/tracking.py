@@ -120,7 +120,10 @@ class TensorBoardSink:
 
 
 class WandbSink:
-    """One offline W&B run per seed, in seed{S}/wandb/ (WANDB_MODE=online to send it live)."""
+    """One offline W&B run per seed, in seed{S}/wandb/ (WANDB_MODE=online to send it live).
+    run.finish() returns before W&B's service process has written all of the run's file; the
+    process's exit waits for it (wandb's atexit hook), and so does wandb.teardown() for a caller
+    that reads the files in the same process."""
 
     def __init__(self, folder, record):
         import wandb

@@ -186,6 +186,10 @@ def test_wandb_offline_run_history_holds_the_csv_rows(tmp_path, monkeypatch):
     for key in ("WANDB_CONFIG_DIR", "WANDB_CACHE_DIR", "WANDB_DATA_DIR"):  # nothing in ~
         monkeypatch.setenv(key, str(tmp_path / key.lower()))
     run(tmp_path, ["wandb"])
+    import wandb
+    # run.finish() returns before W&B's service process has written the run's file (seen: a
+    # seed's file still 7 bytes, or cut in a record); teardown waits for that process to end
+    wandb.teardown()
     for s in (0, 1):
         folder = tmp_path / f"seed{s}"
         history, wanted = wandb_history(folder), csv_scalars(folder)
