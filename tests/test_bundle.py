@@ -17,6 +17,7 @@ from analysis import bundle as B
 from analysis.curves import CurvesError, load_curve_set, tidy_rows
 from analysis.provenance import sources_of, summary_line
 from analysis.tidy import load_diagnostics, load_runs
+from tests import warm_fork
 
 ROOT = Path(__file__).resolve().parents[1]
 TAG = "steps120-eval60-start50"
@@ -28,7 +29,7 @@ def train(out: Path, seeds=(0, 1), steps=120, algo="td3", **extra):
     sets = [f"{k}={v}" for k, v in {**SETTINGS, **extra}.items()]
     cmd = [sys.executable, "-m", "algorithms.train", "--algo", algo, "--task", "ToyEnv",
            "--seed", *map(str, seeds), "--steps", str(steps), "--set", *sets, "--out", str(out)]
-    done = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300)
+    done = warm_fork.run(cmd, cwd=ROOT, timeout=300)
     assert done.returncode == 0, done.stderr[-2000:]
 
 

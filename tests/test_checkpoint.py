@@ -4,7 +4,6 @@ import csv
 import json
 import random
 import signal
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -21,6 +20,7 @@ from algorithms.checkpoint import CheckpointError
 from algorithms.cli import main
 from algorithms.replay import ReplayBuffer
 from algorithms.train import TrainingDiverged, TrainingInterrupted, train
+from tests import warm_fork
 from tests.helpers import make_agent, random_batch, small_hp
 
 SMALL = {"ebp": {"cvae_hidden": 16}, "ebp_ddpg": {"cvae_hidden": 16},
@@ -95,8 +95,7 @@ def test_killed_and_resumed_processes_write_the_uninterrupted_csvs(tmp_path, alg
     out, rng = tmp_path / "run", random.Random(7)
     for sig in run["kills"]:
         seen = max(ckpt_steps(out), default=-1)
-        proc = subprocess.Popen(cli_args(algo, out), stdout=subprocess.PIPE,
-                                stderr=subprocess.PIPE, text=True)
+        proc = warm_fork.Forked(cli_args(algo, out))
         deadline = time.time() + 60
         while max(ckpt_steps(out), default=-1) <= seen and proc.poll() is None:
             assert time.time() < deadline, "no new checkpoint within 60 s"
@@ -114,7 +113,7 @@ def test_killed_and_resumed_processes_write_the_uninterrupted_csvs(tmp_path, alg
         # whatever the kill left behind is a prefix of the uninterrupted run's rows
         written = rows_of(out / "seed0" / "eval.csv")
         assert written == ref_eval[:len(written)]
-    done = subprocess.run(cli_args(algo, out), capture_output=True, text=True, timeout=120)
+    done = warm_fork.run(cli_args(algo, out), timeout=120)
     assert done.returncode == 0, done.stderr
     assert_same_results(ref, out, [0, 1])
     steps = [int(r["step"]) for r in rows_of(out / "seed1" / "eval.csv")]
@@ -762,11 +761,12 @@ def test_every_algorithms_state_is_data_and_restores_through_weights_only(algo, 
 
 def resume_refused(out, capsys=None):
     """Rerun the toy command on `out`: it must exit 4 (unusable checkpoint) with one line of
-    stderr, which is returned. In a fresh process (the crafted pickles: nothing may run there),
-    or, capsys given, through cli.main in this one."""
+    stderr, which is returned. In a process of its own (the crafted pickles: nothing may run
+    there; a fork of the warm process, tests/warm_fork.py), or, capsys given, through cli.main in
+    this one."""
     if capsys is None:
-        done = subprocess.run([sys.executable, "-m", "algorithms.train", *TOY_ARGS, "--out",
-                               str(out)], cwd=REPO, capture_output=True, text=True, timeout=120)
+        done = warm_fork.run([sys.executable, "-m", "algorithms.train", *TOY_ARGS, "--out",
+                              str(out)], cwd=REPO, timeout=120)
         code, stderr = done.returncode, done.stderr
     else:
         capsys.readouterr()

@@ -7,7 +7,7 @@ import sys
 import pytest
 import yaml
 
-from tests import snakemake_fork
+from tests import warm_fork
 from tests.test_workflow import ENV, ROOT, SNAKEMAKE, job_counts, snakemake
 
 DOC = ROOT / "docs" / "config.md"
@@ -49,7 +49,7 @@ def test_each_example_config_dry_runs_exactly_as_printed():
     for line in lines:
         # the only change: the venv's snakemake wherever this test's venv lives
         argv = [str(SNAKEMAKE)] + shlex.split(line)[1:]
-        result = snakemake_fork.run(argv, env=ENV, timeout=300, cwd=ROOT)
+        result = warm_fork.run(argv, env=ENV, timeout=300, cwd=ROOT)
         assert result.returncode == 0, f"{line}\n{result.stdout[-2000:]}{result.stderr[-2000:]}"
         assert "This was a dry-run" in result.stdout
         cfg = yaml.safe_load((ROOT / shlex.split(line)[-1]).read_text())

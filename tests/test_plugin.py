@@ -14,6 +14,7 @@ import pytest
 
 from algorithms import cli, registry
 from algorithms.train import train
+from tests import warm_fork
 
 REPO = Path(__file__).resolve().parents[1]
 EXAMPLE = "examples.td3_layernorm:TD3LayerNorm"
@@ -82,8 +83,7 @@ def test_a_sigkilled_run_resumes_to_the_same_csvs(tmp_path):
     # the uninterrupted run in this process (test_members_are_independent_and_the_cli_trains_it:
     # the CLI and train() write the same files), the killed one through the CLI
     train(EXAMPLE, "ToyEnv", [0, 1], hp(steps=400, checkpoint_every=100), ref, progress=False)
-    proc = subprocess.Popen(args + ["--out", str(out)], env=env, cwd=REPO,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc = warm_fork.Forked(args + ["--out", str(out)], env=env, cwd=REPO)
     deadline = time.time() + 240
     while time.time() < deadline:  # wait for a checkpoint past the first one, then SIGKILL
         if list((out / "checkpoint").glob("*/ckpt-00000000020*.json")) or proc.poll() is not None:
@@ -92,8 +92,7 @@ def test_a_sigkilled_run_resumes_to_the_same_csvs(tmp_path):
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     assert (out / "checkpoint").is_dir(), "killed before its first checkpoint"
-    subprocess.run(args + ["--out", str(out)], check=True, env=env, cwd=REPO, timeout=300,
-                   capture_output=True)
+    warm_fork.run(args + ["--out", str(out)], check=True, env=env, cwd=REPO, timeout=300)
     for seed in ("seed0", "seed1"):
         assert files(ref / seed) == files(out / seed)
         record = json.loads((out / seed / "run.json").read_text())

@@ -2,7 +2,6 @@
 out-of-bounds actions clipped with one warning line, when updates start and how many, the
 types the plug-in receives."""
 import os
-import subprocess
 import sys
 import textwrap
 from pathlib import Path
@@ -13,6 +12,7 @@ import torch
 
 from algorithms import registry
 from algorithms.train import train
+from tests import warm_fork
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -99,10 +99,10 @@ def test_types_given_and_when_updates_start(wild, tmp_path, capsys):
 
 
 def test_a_run_through_the_cli_warns_once_and_succeeds(wild, tmp_path):
-    result = subprocess.run(
+    result = warm_fork.run(
         [sys.executable, "-m", "algorithms.train", "--algo", "wild_plugin:Wild", "--task",
          "InvertedPendulum-v5", "--steps", "80", "--set", "eval_every=40", "eval_episodes=2",
-         "--out", str(tmp_path / "cli")], capture_output=True, text=True, timeout=300,
+         "--out", str(tmp_path / "cli")], timeout=300,
         env={**os.environ, "PYTHONPATH": f"{wild}:{REPO}"}, cwd=REPO)
     assert result.returncode == 0, result.stderr
     warnings = [x for x in result.stderr.splitlines() if x.startswith("warning:")]

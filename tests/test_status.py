@@ -13,6 +13,7 @@ import pytest
 import yaml
 
 from analysis import status
+from tests import warm_fork
 from tests.test_workflow import ENV, ROOT, job_counts
 
 BUDGET = "steps1000-eval200-start100"
@@ -185,11 +186,10 @@ def test_bad_input_is_one_line(tmp_path):
 def test_a_real_tiny_run(tmp_path):
     results = tmp_path / "res"
     out = results / "runs/InvertedPendulum-v5/td3/steps200-eval100-start50"
-    subprocess.run([sys.executable, "-m", "algorithms.train", "--algo", "td3", "--task",
-                    "InvertedPendulum-v5", "--seed", "0", "--steps", "200", "--set",
-                    "start_steps=50", "eval_every=100", "hidden=16", "batch_size=16",
-                    "eval_episodes=1", "--out", str(out)], cwd=ROOT, check=True,
-                   capture_output=True, timeout=300)
+    warm_fork.run([sys.executable, "-m", "algorithms.train", "--algo", "td3", "--task",
+                   "InvertedPendulum-v5", "--seed", "0", "--steps", "200", "--set",
+                   "start_steps=50", "eval_every=100", "hidden=16", "batch_size=16",
+                   "eval_episodes=1", "--out", str(out)], cwd=ROOT, check=True, timeout=300)
     cfg = tmp_path / "cfg.yaml"
     cfg.write_text(yaml.safe_dump({"experiments": {"tiny": {
         "variants": ["td3"], "tasks": ["InvertedPendulum-v5"], "seeds": [0, 1],

@@ -16,8 +16,8 @@ import pytest
 from algorithms import tracking
 from algorithms.run_guard import RunLock, seed_lock_name
 from algorithms.train import TrainingInterrupted, train
+from tests import warm_fork
 from tests.helpers import small_hp
-from tests import snakemake_fork
 from tests.test_workflow import snakemake_env
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -101,10 +101,10 @@ def run(out, track, **kw):
 def test_tensorboard_event_files_hold_the_csv_rows(tmp_path):
     """The command line, as the workflow's train rule calls it."""
     sets = [f"{k}={v}" for k, v in {**HP, "hidden": 16, "batch_size": 8}.items() if k != "steps"]
-    subprocess.run([sys.executable, "-m", "algorithms.train", "--algo", "td3", "--task",
-                    "ToyEnv", "--seed", "0", "1", "--steps", str(HP["steps"]), "--set", *sets,
-                    "--out", str(tmp_path), "--device", "cpu", "--track", "tensorboard"],
-                   cwd=ROOT, check=True, capture_output=True)
+    warm_fork.run([sys.executable, "-m", "algorithms.train", "--algo", "td3", "--task",
+                   "ToyEnv", "--seed", "0", "1", "--steps", str(HP["steps"]), "--set", *sets,
+                   "--out", str(tmp_path), "--device", "cpu", "--track", "tensorboard"],
+                  cwd=ROOT, check=True)
     for s in (0, 1):
         folder = tmp_path / f"seed{s}"
         assert_tensorboard_equals_csvs(folder)
@@ -279,7 +279,7 @@ def dry_run(folder, train_section, env=None):
             "--directory", str(folder / "wd"), "all", "-n", "-p", "--cores", "1",
             f"--configfile={config}"]
     if env is None:
-        return snakemake_fork.run(argv, env=snakemake_env(), timeout=300)
+        return warm_fork.run(argv, env=snakemake_env(), timeout=300)
     # an environment that acts at start-up (without_package's sitecustomize): a real process
     return subprocess.run(argv, capture_output=True, text=True, timeout=300, env=env)
 

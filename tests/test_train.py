@@ -8,6 +8,7 @@ import pytest
 
 from algorithms import registry
 from algorithms.train import train
+from tests import warm_fork
 from tests.helpers import small_hp
 
 
@@ -17,8 +18,7 @@ def read_eval(path):
 
 
 def run_cli(*args, timeout=120):
-    return subprocess.run([sys.executable, "-m", "algorithms.train", *args],
-                          capture_output=True, text=True, timeout=timeout)
+    return warm_fork.run([sys.executable, "-m", "algorithms.train", *args], timeout=timeout)
 
 
 @pytest.mark.parametrize("algo", ["td3", "ddpg"])

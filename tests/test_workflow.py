@@ -4,30 +4,22 @@ Every case runs the real `snakemake` on the repository's Snakefile with a tempor
 directory (--directory), so nothing under the repository's results/ is read or written. Bad
 configs must stop snakemake with one line and before any job runs.
 """
-import atexit
 import json
 import os
 import re
 import shutil
 import subprocess
 import sys
-import tempfile
 from pathlib import Path
 
 import pytest
 import yaml
 
-from tests import snakemake_fork
+from tests import warm_fork
 from tests.test_plan import BAD_CONFIGS, BUNDLES, _bad, hand_bundles, minimal_config
 
 ROOT = Path(__file__).resolve().parents[1]
 SNAKEMAKE = Path(sys.executable).parent / "snakemake"
-
-
-_NO_SCONTROL = Path(tempfile.mkdtemp(prefix="wf_test_bin_"))
-atexit.register(shutil.rmtree, _NO_SCONTROL, ignore_errors=True)
-(_NO_SCONTROL / "scontrol").write_text("#!/bin/sh\nexit 1\n")
-(_NO_SCONTROL / "scontrol").chmod(0o755)
 
 
 def snakemake_env(base=None):
@@ -40,7 +32,8 @@ def snakemake_env(base=None):
     stub makes the plugin see "no SLURM" immediately. Nothing run with it submits to SLURM;
     the end-to-end run through a real cluster (scripts/ci_slurm_smoke.sh) uses the real one."""
     base = os.environ if base is None else base
-    return {**base, "PATH": os.pathsep.join([str(_NO_SCONTROL), str(Path(sys.executable).parent),
+    return {**base, "PATH": os.pathsep.join([str(warm_fork.NO_SCONTROL),
+                                             str(Path(sys.executable).parent),
                                              base.get("PATH", "")])}
 
 
@@ -52,9 +45,9 @@ PROFILE_NOTICE = ("Using workflow specific profile profiles/default for setting 
 
 def snakemake(*args, workdir, timeout=300):
     """`snakemake -s Snakefile --directory workdir ARGS` as subprocess.run would run it, made by a
-    fork of a process that has imported Snakemake once (tests/snakemake_fork.py)."""
+    fork of a process that has imported Snakemake once (tests/warm_fork.py)."""
     cmd = [str(SNAKEMAKE), "-s", str(ROOT / "Snakefile"), "--directory", str(workdir), *args]
-    return snakemake_fork.run(cmd, env=ENV, timeout=timeout)
+    return warm_fork.run(cmd, env=ENV, timeout=timeout)
 
 
 def job_counts(stdout: str) -> dict:
@@ -331,11 +324,11 @@ def test_a_run_stopped_behind_snakemakes_back_is_named_and_resumes_once_its_run_
                          "checkpoint_every": 200}
     config, workdir, group = toy_td3_study(tmp_path, steps, 500, [0], {"set": sets})
     # the job's own command, run by hand and stopped by SIGTERM after its first checkpoint
-    proc = subprocess.Popen(
+    proc = warm_fork.Forked(
         [sys.executable, "-m", "algorithms.train", "--algo", "td3", "--task", "ToyEnv", "--seed",
          "0", "--steps", str(steps), "--out", str(group), "--threads", "1",
          "--set", *[f"{k}={v}" for k, v in {**sets, "eval_every": 500, "start_steps": 50}.items()]],
-        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        cwd=ROOT)
     deadline = time.time() + 120
     while not list((group / "checkpoint").glob("*/ckpt-*.pt")) and proc.poll() is None:
         assert time.time() < deadline, "no checkpoint within 120 s"
