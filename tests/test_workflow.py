@@ -32,7 +32,7 @@ def snakemake_env(base=None):
     stub makes the plugin see "no SLURM" immediately. Nothing run with it submits to SLURM;
     the end-to-end run through a real cluster (scripts/ci_slurm_smoke.sh) uses the real one."""
     base = os.environ if base is None else base
-    return {**base, "PATH": os.pathsep.join([str(warm_fork.NO_SCONTROL),
+    return {**base, "PATH": os.pathsep.join([str(warm_fork.no_scontrol()),
                                              str(Path(sys.executable).parent),
                                              base.get("PATH", "")])}
 

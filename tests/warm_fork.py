@@ -28,14 +28,24 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 TRAIN_MODULE = "algorithms.train"
 
-# a `scontrol` that fails at once: importing Snakemake's SLURM executor plug-in runs `scontrol
-# show config` (10 s timeout), and where SLURM's client tools are installed but no controller
-# answers, every collection of the plug-ins waits 9-10 s for it (tests/test_workflow.py's
-# snakemake_env puts it first on PATH; the forkserver's preload always has it)
-NO_SCONTROL = Path(tempfile.mkdtemp(prefix="wf_test_bin_"))
-atexit.register(shutil.rmtree, NO_SCONTROL, ignore_errors=True)
-(NO_SCONTROL / "scontrol").write_text("#!/bin/sh\nexit 1\n")
-(NO_SCONTROL / "scontrol").chmod(0o755)
+_no_scontrol = None
+
+
+def no_scontrol() -> Path:
+    """A folder holding a `scontrol` that fails at once, made once per test worker (never in
+    the forkserver, whose exit hooks a training fork runs). Importing Snakemake's SLURM executor
+    plug-in runs `scontrol show config` (10 s timeout), and where SLURM's client tools are
+    installed but no controller answers, every collection of the plug-ins waits 9-10 s for it;
+    tests/test_workflow.py's snakemake_env puts this first on PATH, and so does the forkserver's
+    start."""
+    global _no_scontrol
+    if _no_scontrol is None:
+        folder = Path(tempfile.mkdtemp(prefix="wf_test_bin_"))
+        atexit.register(shutil.rmtree, folder, ignore_errors=True)
+        (folder / "scontrol").write_text("#!/bin/sh\nexit 1\n")
+        (folder / "scontrol").chmod(0o755)
+        _no_scontrol = folder
+    return _no_scontrol
 
 if os.environ.get("WARM_FORK_PRELOAD") == "1":
     # the forkserver's preload (multiprocessing imports this module there by name): Snakemake,
@@ -57,7 +67,7 @@ _context = None
 
 
 def _forkserver(env):
-    """The worker's forkserver, started once with `env` (NO_SCONTROL first on its PATH) and the
+    """The worker's forkserver, started once with `env` (no_scontrol() first on its PATH) and the
     repository importable (Python 3.11's forkserver ignores the parent's sys.path)."""
     global _context
     if _context is None:
@@ -71,7 +81,7 @@ def _forkserver(env):
             os.environ.clear()
             os.environ.update(env)
             os.environ["WARM_FORK_PRELOAD"] = "1"
-            os.environ["PATH"] = os.pathsep.join([str(NO_SCONTROL), env.get("PATH", "")])
+            os.environ["PATH"] = os.pathsep.join([str(no_scontrol()), env.get("PATH", "")])
             os.environ["PYTHONPATH"] = os.pathsep.join(
                 [str(ROOT), *filter(None, [saved.get("PYTHONPATH")])])
             multiprocessing.forkserver.ensure_running()
