@@ -147,6 +147,7 @@ class Forked:
 
     def __init__(self, argv, env=None, cwd=None):
         self.args = list(map(str, argv))
+        _entry(self.args)  # a command this module cannot fork: ValueError here, not in the fork
         env = dict(os.environ if env is None else env)
         context = _forkserver(env)
         self._tmp = tempfile.TemporaryDirectory(prefix="warm_fork_")
