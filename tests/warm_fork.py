@@ -3,12 +3,14 @@ test worker.
 
 A `snakemake` process spends about 1.7 of its 2.5 CPU-seconds (a dry run of a small config)
 importing Snakemake and collecting its plug-ins, and a training process about 1.3 of its 2.2
-importing torch: the same work at every start; the tests start Snakemake about 40 times and the
-training command about 20. Here one multiprocessing forkserver per test worker imports all of
-that once (this module, preloaded), and each start is a fork of it that runs the command's own
-entry: Snakemake's `main` on the test's arguments (the same Snakefile and command-line parser,
-its jobs and scripts still separate processes), or `algorithms.train` run as `__main__` as
-`python -m` runs it. Each start is a fresh copy of the preloaded process (nothing carries from
+importing torch, and a Snakemake job script about 0.6 of its 0.9 importing pandas and
+matplotlib: the same work at every start; the tests start Snakemake about 40 times, the training
+command about 20, and Snakemake's jobs start about 100 more. Here one multiprocessing forkserver
+per test worker imports all of that once (this module, preloaded), and each start is a fork of
+it that runs the command's own entry: Snakemake's `main` on the test's arguments (the same
+Snakefile and command-line parser), or `algorithms.train` run as `__main__` as `python -m` runs
+it; a forked Snakemake's jobs (its train jobs and `script:` jobs, separate processes as always)
+start through a launcher that has the job server below fork them the same way. Each start is a fresh copy of the preloaded process (nothing carries from
 one test to the next) and a real process: signals (SIGTERM, SIGKILL) reach it as they reach the
 command's own, and its exit code is the command's. Measured in studies/performance/README.md
 ("The test suite's time"). Only the tests use this; users and CI run the real commands, and the
@@ -62,6 +64,13 @@ if os.environ.get("WARM_FORK_PRELOAD") == "1":
 
     import envs  # noqa: F401
     import workflow.plan  # noqa: F401
+    # what the workflow's table and figure scripts import (pandas, matplotlib with Agg, the
+    # analysis modules) and the module their preamble unpickles Snakemake's job object with
+    import analysis.claims  # noqa: F401
+    import analysis.figures  # noqa: F401
+    import analysis.tables  # noqa: F401
+    import analysis.tidy  # noqa: F401
+    import snakemake.script  # noqa: F401
 
 _context = None
 
@@ -101,44 +110,173 @@ def _entry(argv):
     raise ValueError(f"warm_fork starts snakemake or `python -m {TRAIN_MODULE}`, not {argv[:3]}")
 
 
-def _main(argv, cwd, env, out, err):
-    """In the fork: a process group of its own (setsid; a timeout kills it with its jobs), the
-    test's environment and folder, stdout and stderr into files, then the command's entry."""
-    os.setsid()
+def _become(cwd, env):
+    """In a fork: the command's environment and folder."""
     os.environ.clear()
     os.environ.update(env)
     os.chdir(cwd)
-    for fd, path in ((1, out), (2, err)):
-        target = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC)
-        os.dup2(target, fd)
-        os.close(target)
-    entry, code = _entry(argv), 1
+
+
+def _python_main(args, cwd, env):
+    """In a fork: `python ARGS` as the interpreter runs them, for ARGS `-m algorithms.train ...`
+    or `SCRIPT.py ...` (a Snakemake job's script): the module's folder (`-m`: the working folder)
+    first on sys.path, then PYTHONPATH's entries (a plug-in's), the module run as `__main__`."""
+    import runpy
+
+    def first_on_path(folder):
+        extra = [folder, *filter(None, env.get("PYTHONPATH", "").split(os.pathsep))]
+        sys.path[:0] = [p for p in extra if p not in sys.path]
+
+    if list(args[:2]) == ["-m", TRAIN_MODULE]:
+        sys.argv = [TRAIN_MODULE, *args[2:]]
+        first_on_path(cwd)
+        runpy.run_module(TRAIN_MODULE, run_name="__main__", alter_sys=True)
+    else:
+        script = os.path.join(cwd, args[0])
+        sys.argv = list(args)
+        first_on_path(os.path.dirname(script))
+        runpy.run_path(script, run_name="__main__")
+
+
+def _exit_as_python(run, exit_hooks):
+    """Call run() and end this fork as the interpreter ends: exit code 0, SystemExit's code (a
+    message printed, 1), or an uncaught exception's traceback and 1; exit_hooks: run the atexit
+    hooks first, as a Python process does at its end (a tracker's)."""
+    code = 1
     try:
-        if entry == "snakemake":
-            sys.argv = argv
-            from snakemake.cli import main
-            main(argv[1:])
-        else:
-            import runpy
-            # as `python -m` starts: the folder first, then PYTHONPATH's entries (a plug-in's)
-            extra = [cwd, *filter(None, env.get("PYTHONPATH", "").split(os.pathsep))]
-            sys.path[:0] = [p for p in extra if p not in sys.path]
-            sys.argv = [TRAIN_MODULE, *argv[3:]]
-            runpy.run_module(TRAIN_MODULE, run_name="__main__", alter_sys=True)
+        run()
         code = 0
-    except SystemExit as done:  # as the interpreter ends: a message (sys.exit("...")) printed, 1
+    except SystemExit as done:
         if done.code is None or isinstance(done.code, int):
             code = done.code or 0
         else:
             print(done.code, file=sys.stderr)
-    except BaseException:  # an uncaught exception: its traceback, exit code 1, as Python's
+    except BaseException:
         traceback.print_exc()
     finally:
-        if entry == "train":  # the exit hooks a training process runs at its end (a tracker's)
+        if exit_hooks:
             atexit._run_exitfuncs()
         sys.stdout.flush()
         sys.stderr.flush()
         os._exit(code)
+
+
+def _main(argv, cwd, env, out, err, python=None):
+    """In the fork: a process group of its own (setsid; a timeout kills it with its jobs), the
+    test's environment and folder, stdout and stderr into files, then the command's entry.
+    python: the interpreter a forked Snakemake's jobs start (sys.executable, which the workflow's
+    train rule and Snakemake's `script:` jobs run): the job launcher (tests/warm_python.py)."""
+    os.setsid()
+    _become(cwd, env)
+    for fd, path in ((1, out), (2, err)):
+        target = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC)
+        os.dup2(target, fd)
+        os.close(target)
+    if _entry(argv) == "snakemake":
+        def snakemake_main():
+            from snakemake.cli import main
+
+            sys.argv, sys.executable = argv, python or sys.executable
+            main(argv[1:])
+        _exit_as_python(snakemake_main, exit_hooks=False)
+    _exit_as_python(lambda: _python_main(argv[1:], cwd, env), exit_hooks=True)
+
+
+# The jobs of a forked Snakemake. Its sys.executable is the launcher (tests/warm_python.py, run
+# by the real interpreter without site), which sends its arguments, folder, environment and
+# stdin/stdout/stderr over a Unix socket to this test worker's job server, a fork of the warm
+# process; the server forks a handler per job, the handler forks the job itself (_python_main)
+# and sends back its pid, then its wait status. The launcher forwards the signals it gets to the
+# job and ends as the job ended (exit code, or the same signal); a launcher that is killed takes
+# its job with it (the handler sees the socket close). Command lines the launcher cannot fork it
+# hands to the real interpreter (exec).
+JOBS_ENV = "WARM_FORK_JOBS"
+_jobs = None
+
+
+def _read_exactly(conn, size):
+    data = b""
+    while len(data) < size:
+        chunk = conn.recv(size - len(data))
+        if not chunk:
+            raise EOFError("the job launcher closed its socket")
+        data += chunk
+    return data
+
+
+def _handle_job(conn):
+    """In a fork of the job server: read one job's request, fork it, report pid and end."""
+    import json
+    import select
+    import socket
+    import struct
+
+    try:
+        header, fds, _, _ = socket.recv_fds(conn, 8, 3)
+        header += _read_exactly(conn, 8 - len(header))
+        request = json.loads(_read_exactly(conn, struct.unpack("!Q", header)[0]))
+        pid = os.fork()
+        if pid == 0:
+            conn.close()
+            for target, fd in enumerate(fds):  # the launcher's stdin, stdout, stderr
+                os.dup2(fd, target)
+                os.close(fd)
+            _become(request["cwd"], request["env"])
+            _exit_as_python(lambda: _python_main(request["args"], request["cwd"], request["env"]),
+                            exit_hooks=True)
+        for fd in fds:
+            os.close(fd)
+        conn.sendall(struct.pack("!i", pid))
+        ended = os.pidfd_open(pid)
+        while True:
+            ready, _, _ = select.select([conn, ended], [], [])
+            if ended in ready:
+                break
+            if not conn.recv(1):  # the launcher was killed: so is its job
+                os.kill(pid, signal.SIGKILL)
+                break
+        _, status = os.waitpid(pid, 0)
+        conn.sendall(struct.pack("!i", status))
+    finally:
+        os._exit(0)
+
+
+def _serve_jobs(address):
+    """The job server: a fork of the warm process that forks a handler per connection; it ends
+    with the test worker (its forkserver gone) or when the worker terminates it."""
+    import select
+    import socket
+
+    signal.signal(signal.SIGCHLD, signal.SIG_IGN)  # the handlers are reaped by the kernel
+    forkserver = os.getppid()
+    listener = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+    listener.bind(address)
+    listener.listen(64)
+    while os.getppid() == forkserver:
+        if select.select([listener], [], [], 1.0)[0]:
+            conn, _ = listener.accept()
+            if os.fork() == 0:
+                listener.close()
+                signal.signal(signal.SIGCHLD, signal.SIG_DFL)
+                _handle_job(conn)
+            conn.close()
+
+
+def _job_server(context):
+    """(socket address, launcher path) of this test worker's job server, started once."""
+    global _jobs
+    if _jobs is None:
+        folder = Path(tempfile.mkdtemp(prefix="warm_jobs_"))
+        atexit.register(shutil.rmtree, folder, ignore_errors=True)
+        address = str(folder / "socket")
+        server = context.Process(target=_serve_jobs, args=(address,), daemon=True)
+        server.start()
+        launcher = folder / "python"
+        launcher.write_text(f"#!{sys.executable} -SE\n"
+                            + (ROOT / "tests" / "warm_python.py").read_text())
+        launcher.chmod(0o755)
+        _jobs = (address, str(launcher))
+    return _jobs
 
 
 class Forked:
@@ -147,13 +285,16 @@ class Forked:
 
     def __init__(self, argv, env=None, cwd=None):
         self.args = list(map(str, argv))
-        _entry(self.args)  # a command this module cannot fork: ValueError here, not in the fork
+        entry = _entry(self.args)  # a command this module cannot fork: ValueError here
         env = dict(os.environ if env is None else env)
         context = _forkserver(env)
+        python = None
+        if entry == "snakemake":
+            env[JOBS_ENV], python = _job_server(context)
         self._tmp = tempfile.TemporaryDirectory(prefix="warm_fork_")
         self._out, self._err = Path(self._tmp.name) / "stdout", Path(self._tmp.name) / "stderr"
         self._process = context.Process(target=_main, args=(
-            self.args, str(cwd or os.getcwd()), env, str(self._out), str(self._err)))
+            self.args, str(cwd or os.getcwd()), env, str(self._out), str(self._err), python))
         self._process.start()
         self.pid = self._process.pid
         self.returncode = None
