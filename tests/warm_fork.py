@@ -227,15 +227,21 @@ def _handle_job(conn):
         for fd in fds:
             os.close(fd)
         conn.sendall(struct.pack("!i", pid))
-        ended = os.pidfd_open(pid)
-        while True:
-            ready, _, _ = select.select([conn, ended], [], [])
-            if ended in ready:
-                break
-            if not conn.recv(1):  # the launcher was killed: so is its job
+        # the job's end wakes a pidfd (Linux 5.3); elsewhere a look every 50 ms
+        try:
+            ended = os.pidfd_open(pid)
+        except (AttributeError, OSError):
+            ended = None
+        status = None
+        while status is None:
+            waits = [conn] if ended is None else [conn, ended]
+            ready, _, _ = select.select(waits, [], [], 0.05 if ended is None else None)
+            if conn in ready and not conn.recv(1):  # the launcher was killed: so is its job
                 os.kill(pid, signal.SIGKILL)
-                break
-        _, status = os.waitpid(pid, 0)
+                status = os.waitpid(pid, 0)[1]
+            elif ended is None or ended in ready:
+                done, status = os.waitpid(pid, os.WNOHANG if ended is None else 0)
+                status = status if done else None
         conn.sendall(struct.pack("!i", status))
     finally:
         os._exit(0)

@@ -46,14 +46,24 @@ def main(args):
     address = os.environ.get("WARM_FORK_JOBS")
     if not address or not forkable(args):
         os.execv(sys.executable, [sys.executable, *args])
+    # a signal that comes before the job's pid is known is forwarded once it is
+    job, pending = [], []
+
+    def forward(number, _frame):
+        if job:
+            os.kill(job[0], number)
+        else:
+            pending.append(number)
+    for sig in FORWARDED:
+        signal.signal(sig, forward)
     conn = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
     conn.connect(address)
     request = json.dumps({"args": args, "cwd": os.getcwd(), "env": dict(os.environ)}).encode()
     socket.send_fds(conn, [struct.pack("!Q", len(request))], [open_or_null(fd) for fd in (0, 1, 2)])
     conn.sendall(request)
-    pid = struct.unpack("!i", read_exactly(conn, 4))[0]
-    for sig in FORWARDED:
-        signal.signal(sig, lambda number, _frame: os.kill(pid, number))
+    job.append(struct.unpack("!i", read_exactly(conn, 4))[0])
+    for number in pending:
+        os.kill(job[0], number)
     status = struct.unpack("!i", read_exactly(conn, 4))[0]
     if os.WIFSIGNALED(status):
         number = os.WTERMSIG(status)
