@@ -10,9 +10,10 @@ per test worker imports all of that once (this module, preloaded), and each star
 it that runs the command's own entry: Snakemake's `main` on the test's arguments (the same
 Snakefile and command-line parser), or `algorithms.train` run as `__main__` as `python -m` runs
 it; a forked Snakemake's jobs (its train jobs and `script:` jobs, separate processes as always)
-start through a launcher that has the job server below fork them the same way. Each start is a fresh copy of the preloaded process (nothing carries from
-one test to the next) and a real process: signals (SIGTERM, SIGKILL) reach it as they reach the
-command's own, and its exit code is the command's. Measured in studies/performance/README.md
+start through a launcher that has the job server below fork them the same way. Each start is a
+fresh copy of the preloaded process (nothing carries from one test to the next) and a real
+process: signals (SIGTERM, SIGKILL) reach it as they reach the command's own, and its exit code
+is the command's. Measured in studies/performance/README.md
 ("The test suite's time"). Only the tests use this; users and CI run the real commands, and the
 tests whose subject is the start itself (what a start imports, a sitecustomize acting at start-up)
 start real processes.
@@ -24,6 +25,7 @@ import signal
 import subprocess
 import sys
 import tempfile
+import time
 import traceback
 from pathlib import Path
 
@@ -256,8 +258,9 @@ def _serve_jobs(address):
     signal.signal(signal.SIGCHLD, signal.SIG_IGN)  # the handlers are reaped by the kernel
     forkserver = os.getppid()
     listener = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
-    listener.bind(address)
+    listener.bind(address + ".new")
     listener.listen(64)
+    os.rename(address + ".new", address)  # its name appears once it listens
     while os.getppid() == forkserver:
         if select.select([listener], [], [], 1.0)[0]:
             conn, _ = listener.accept()
@@ -277,6 +280,12 @@ def _job_server(context):
         address = str(folder / "socket")
         server = context.Process(target=_serve_jobs, args=(address,), daemon=True)
         server.start()
+        for _ in range(600):  # listening before any launcher connects
+            if os.path.exists(address) or not server.is_alive():
+                break
+            time.sleep(0.05)
+        if not os.path.exists(address):
+            raise RuntimeError(f"the job server did not start (exit code {server.exitcode})")
         launcher = folder / "python"
         launcher.write_text(f"#!{sys.executable} -SE\n"
                             + (ROOT / "tests" / "warm_python.py").read_text())
