@@ -1,6 +1,8 @@
 """The warm start of a forked Snakemake's jobs (tests/warm_fork.py, tests/warm_python.py): a job
-started through the launcher runs in a fork of the warm process and looks, from outside, as the
-real interpreter's run would: its output, exit code, signals and end."""
+started through the launcher runs in a fork of the warm process, and what Snakemake sees of it is
+what it sees of the real interpreter's run: its output, its exit code, the signals it is sent
+(TERM, INT, HUP, QUIT, USR1, USR2) and its end. It is not Snakemake's child, though: a rule's
+`benchmark:` file measures the launcher."""
 import os
 import signal
 import subprocess
@@ -16,6 +18,7 @@ from tests import warm_fork
 def launcher():
     """(launcher path, the environment that names this worker's job server)."""
     address, python = warm_fork._job_server(warm_fork._forkserver(dict(os.environ)))
+    assert python, "the launcher cannot run on this machine"
     return python, {**os.environ, warm_fork.JOBS_ENV: address}
 
 
@@ -72,6 +75,18 @@ def test_a_killed_launcher_takes_its_job_with_it(launcher, tmp_path):
         time.sleep(0.1)
     else:
         pytest.fail(f"job {job} outlived its killed launcher")
+
+
+def test_a_job_may_start_processes_of_its_own(launcher, tmp_path):
+    """multiprocessing sees a main process, as in a job `python` started (the server is a
+    daemonic child, whose children may not start processes)."""
+    source = ("import multiprocessing as mp\n"
+              "if __name__ == '__main__':\n"
+              "    p = mp.get_context('fork').Process(target=print, args=('child',))\n"
+              "    p.start(); p.join()\n"
+              "    print(mp.parent_process(), p.exitcode)\n")
+    out, err = start(launcher, tmp_path, source).communicate(timeout=60)
+    assert out.splitlines() == ["child", "None 0"], err
 
 
 def test_other_command_lines_go_to_the_real_interpreter(launcher):

@@ -127,7 +127,7 @@ def _python_main(args, cwd, env):
 
     def first_on_path(folder):
         extra = [folder, *filter(None, env.get("PYTHONPATH", "").split(os.pathsep))]
-        sys.path[:0] = [p for p in extra if p not in sys.path]
+        sys.path[:] = extra + [p for p in sys.path if p not in extra]
 
     if list(args[:2]) == ["-m", TRAIN_MODULE]:
         sys.argv = [TRAIN_MODULE, *args[2:]]
@@ -206,8 +206,19 @@ def _read_exactly(conn, size):
     return data
 
 
+def _as_main_process():
+    """In a job: multiprocessing's view of a process `python` started (no parent, no children,
+    not daemonic), not that of the server's daemonic child, which may not start processes."""
+    import multiprocessing.process as mp_process
+
+    mp_process.current_process()._config["daemon"] = False
+    mp_process._parent_process = None
+    mp_process._children = set()
+
+
 def _handle_job(conn):
-    """In a fork of the job server: read one job's request, fork it, report pid and end."""
+    """In a fork of the job server: read one job's request, fork the job, send its pid, wait
+    for its end (or the launcher's: then kill it) and send its wait status."""
     import json
     import select
     import socket
@@ -223,12 +234,20 @@ def _handle_job(conn):
             for target, fd in enumerate(fds):  # the launcher's stdin, stdout, stderr
                 os.dup2(fd, target)
                 os.close(fd)
-            _become(request["cwd"], request["env"])
-            _exit_as_python(lambda: _python_main(request["args"], request["cwd"], request["env"]),
-                            exit_hooks=True)
+
+            def job():
+                _as_main_process()
+                _become(request["cwd"], request["env"])
+                _python_main(request["args"], request["cwd"], request["env"])
+            _exit_as_python(job, exit_hooks=True)
         for fd in fds:
             os.close(fd)
-        conn.sendall(struct.pack("!i", pid))
+        try:
+            conn.sendall(struct.pack("!i", pid))
+        except OSError:  # the launcher is gone before it heard the pid: so is its job
+            os.kill(pid, signal.SIGKILL)
+            os.waitpid(pid, 0)
+            raise
         # the job's end wakes a pidfd (Linux 5.3); elsewhere a look every 50 ms
         try:
             ended = os.pidfd_open(pid)
@@ -290,7 +309,9 @@ def _job_server(context):
         launcher.write_text(f"#!{sys.executable} -SE\n"
                             + (ROOT / "tests" / "warm_python.py").read_text())
         launcher.chmod(0o755)
-        _jobs = (address, str(launcher))
+        # a launcher that cannot run here (a noexec /tmp, a shebang too long): jobs start cold
+        works = subprocess.run([str(launcher), "-c", "0"], capture_output=True, timeout=60)
+        _jobs = (address, str(launcher) if works.returncode == 0 else None)
     return _jobs
 
 

@@ -6,8 +6,9 @@ library, no site: it starts in a few milliseconds.
 
 It sends its arguments, folder and environment, and its stdin, stdout and stderr, to the job
 server named by $WARM_FORK_JOBS; forwards the signals it gets to the job; and ends as the job
-ended: its exit code, or killed by the same signal. Any other command line, or no server, is
-handed to the real interpreter (exec)."""
+ended: its exit code, or killed by the same signal. Any other command line, or no server to
+reach, is handed to the real interpreter (exec)."""
+import contextlib
 import json
 import os
 import signal
@@ -51,19 +52,24 @@ def main(args):
 
     def forward(number, _frame):
         if job:
-            os.kill(job[0], number)
+            with contextlib.suppress(ProcessLookupError):  # it ended just now
+                os.kill(job[0], number)
         else:
             pending.append(number)
     for sig in FORWARDED:
         signal.signal(sig, forward)
     conn = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
-    conn.connect(address)
+    try:
+        conn.connect(address)
+    except OSError:  # the server is gone: the real interpreter
+        os.execv(sys.executable, [sys.executable, *args])
     request = json.dumps({"args": args, "cwd": os.getcwd(), "env": dict(os.environ)}).encode()
     socket.send_fds(conn, [struct.pack("!Q", len(request))], [open_or_null(fd) for fd in (0, 1, 2)])
     conn.sendall(request)
     job.append(struct.unpack("!i", read_exactly(conn, 4))[0])
     for number in pending:
-        os.kill(job[0], number)
+        with contextlib.suppress(ProcessLookupError):
+            os.kill(job[0], number)
     status = struct.unpack("!i", read_exactly(conn, 4))[0]
     if os.WIFSIGNALED(status):
         number = os.WTERMSIG(status)
