@@ -11,6 +11,8 @@
 # (from /proc/stat: it counts every process, forked or not, so run it with nothing else busy).
 # The working tree's run also leaves $TMPDIR/suite_time_HEAD.junit.xml, from which
 # `python -m tests.file_seconds` remakes the order of files (tests/file_seconds.json).
+# SUITE=make runs each tree's own `make test` instead (the command a user ran at that commit,
+# serial before xdist came; the shared venv's stamps taken as up to date, never reinstalled).
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 base=${1:?usage: suite_time_side_by_side.sh BASE [OUT_PREFIX]}
@@ -29,8 +31,13 @@ measure() {  # folder label out [pytest args]
     local t0 c0 t1 c1 folder=$1 label=$2 out=$3
     shift 3
     t0=$(date +%s.%N); c0=$(busy)
-    (cd "$folder" && MPLBACKEND=Agg .venv/bin/python -m pytest -q -p no:cacheprovider -n 2 \
-        --dist loadfile --no-loadscope-reorder --durations=25 "$@") > "$out.tmp" 2>&1 || true
+    if [ "${SUITE:-pytest}" = make ]; then
+        (cd "$folder" && MPLBACKEND=Agg make -s -o .venv/.installed -o .venv/.tracking-installed \
+            test) > "$out.tmp" 2>&1 || true
+    else
+        (cd "$folder" && MPLBACKEND=Agg .venv/bin/python -m pytest -q -p no:cacheprovider -n 2 \
+            --dist loadfile --no-loadscope-reorder --durations=25 "$@") > "$out.tmp" 2>&1 || true
+    fi
     t1=$(date +%s.%N); c1=$(busy)
     { printf '# %s: wall %.1f s, machine CPU %.1f s (%s)\n' "$label" "$(echo "$t1 - $t0" | bc)" \
         "$(echo "$c1 - $c0" | bc)" "$(date -u +%FT%TZ)"; cat "$out.tmp"; } > "$out"
