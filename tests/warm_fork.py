@@ -196,16 +196,6 @@ JOBS_ENV = "WARM_FORK_JOBS"
 _jobs = None
 
 
-def _read_exactly(conn, size):
-    data = b""
-    while len(data) < size:
-        chunk = conn.recv(size - len(data))
-        if not chunk:
-            raise EOFError("the job launcher closed its socket")
-        data += chunk
-    return data
-
-
 def _as_main_process():
     """In a job: multiprocessing's view of a process `python` started (no parent, no children,
     not daemonic), not that of the server's daemonic child, which may not start processes."""
@@ -224,10 +214,12 @@ def _handle_job(conn):
     import socket
     import struct
 
+    from tests.warm_python import read_exactly  # a closed socket ends the handler (finally)
+
     try:
         header, fds, _, _ = socket.recv_fds(conn, 8, 3)
-        header += _read_exactly(conn, 8 - len(header))
-        request = json.loads(_read_exactly(conn, struct.unpack("!Q", header)[0]))
+        header += read_exactly(conn, 8 - len(header))
+        request = json.loads(read_exactly(conn, struct.unpack("!Q", header)[0]))
         pid = os.fork()
         if pid == 0:
             conn.close()
