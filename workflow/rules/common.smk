@@ -19,6 +19,7 @@ if str(REPO) not in sys.path:
 from algorithms import registry  # noqa: E402
 from analysis.io import split_bundle_path  # noqa: E402
 from analysis.names import QCVAE_ALGOS  # noqa: E402
+from workflow import results_lock  # noqa: E402
 from workflow.plan import Plan, PlanError, repo_path  # noqa: E402
 
 
@@ -50,47 +51,14 @@ except PlanError as err:
 RESULTS = PLAN.root
 K = PLAN.k
 
-# ------------------------------------------------------------------ one workflow per results
-RESULTS_LOCK = ".workflow.lock"
-_RESULTS_LOCK_FILE = []  # the open lock file: held while this Snakemake process lives
-
-
-def hold_results_lock(root):
-    """Take the results folder's lock (docs/workflow.md, "One workflow per results folder"),
-    or stop in one line naming the holder. Snakemake's own lock lives in the working directory
-    (.snakemake/), so two workflows started from different --directory would otherwise share
-    one results: and delete each other's outputs as incomplete. A POSIX lock (fcntl.lockf,
-    also on NFS) held by this process: the kernel drops it when the process ends, however it
-    ends, so a killed Snakemake leaves no stale lock."""
-    import datetime
-    import fcntl
-    import socket
-
-    folder = Path(root).resolve()
-    folder.mkdir(parents=True, exist_ok=True)
-    handle = open(folder / RESULTS_LOCK, "a+")
-    try:
-        fcntl.lockf(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except OSError:
-        handle.seek(0)
-        holder = " ".join(handle.read(400).split()) or "another process"
-        handle.close()
-        config_error(f"results folder {folder} is in use by another Snakemake ({holder}); "
-                     "nothing was started. Wait for it to end, or give this workflow another "
-                     "`results:` (docs/workflow.md)")
-    handle.seek(0)
-    handle.truncate()
-    since = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
-    handle.write(f"pid {os.getpid()} on {socket.gethostname()}, working directory "
-                 f"{Path.cwd()}, since {since}\n")
-    handle.flush()
-    _RESULTS_LOCK_FILE.append(handle)
-
-
-# a real run only (not -n, --lint, --unlock), in the main process (jobs get --no-hooks), before
-# any job is scheduled or any output deleted
+# one workflow per results folder (workflow/results_lock.py): a real run only (not -n, --lint,
+# --unlock), in the main process (jobs get --no-hooks), before any job is scheduled or any
+# output deleted
 onstart:
-    hold_results_lock(RESULTS)
+    try:
+        results_lock.hold(RESULTS)
+    except results_lock.ResultsInUse as err:
+        config_error(err)
 
 
 def _alternatives(names):
