@@ -2,7 +2,7 @@
 first move, and a check that the code today still computes exactly the same (issue 28).
 
     python tests/bit_identity.py --check            # retrain the cases below, compare
-    python tests/bit_identity.py --check-smoke DIR  # DIR/**/tables/*.csv of a smoke workflow run
+    python tests/bit_identity.py --check-smoke DIR  # DIR/tables/*.csv of a smoke run (SMOKE_COMMAND)
     python tests/bit_identity.py --write            # record a new baseline (a deliberate change)
     python tests/bit_identity.py --write-smoke DIR
 
@@ -12,8 +12,13 @@ as the two members of one process, on CPU with one thread, in a tiny budget. Per
 the sha256 of eval.csv and of diagnostics.csv with the wall-clock columns removed (only eval.csv
 has one, wall_s: algorithms/outputs.py). Settings that another issue changes on purpose are
 stated here explicitly (cvae_q_z=prior), so such a change does not read as a mismatch.
-Smoke: the sha256 of each CSV under a results folder's tables/ (the workflow's tables, not its
-figures, whose bytes carry a date), but the runtime tables, which hold measured wall clock.
+Smoke: each CSV under a smoke workflow's tables/ (the workflow's tables, not its figures, whose
+bytes carry a date), but the runtime tables and the columns that hold measured wall clock. The
+baseline keeps the tables themselves (tests/bit_identity_smoke/, small), so that a check can say
+what differs: a table is identical byte for byte, or its rows (matched by SMOKE_KEYS) and columns
+hold the baseline's cells unchanged and every difference is one that SMOKE_CHANGES declares, with
+the commit that made it on purpose; anything else is a mismatch. The run to compare states the
+baseline's cvae_q_z default (tests/bit_identity_smoke.yaml, laid over config/smoke.yaml).
 Not collected by pytest (no test_ prefix): minutes of CPU.
 """
 import argparse
@@ -34,6 +39,59 @@ TASK = "Hopper-v5"  # cheap: episodes of an untrained policy end within a few hu
 SEEDS = (0, 1)
 TIME_COLUMNS = {"eval.csv": {"wall_s"}, "diagnostics.csv": set()}
 TIME_TABLE = "_runtime.csv"  # {experiment}_runtime.csv: measured wall clock and memory
+SMOKE_TIME_COLUMNS = {"ms_per_update"}  # the mechanism table's measured speed
+SMOKE_BASELINE = Path(__file__).with_name("bit_identity_smoke")
+SMOKE_COMMAND = ("snakemake all --cores 1 --configfile config/smoke.yaml "
+                 "tests/bit_identity_smoke.yaml")
+# the columns that name a row of each smoke table
+SMOKE_KEYS = {"claims.csv": ("id",), "gym_results.csv": ("task", "step", "variant"),
+              "gym_results_vs_paper.csv": ("task", "step", "variant"),
+              "hyperparameters.csv": ("hyperparameter",), "qcvae_mechanism.csv": ("task", "variant"),
+              "settings.csv": ("variant", "hyperparameter")}
+# The smoke tables' differences from the baseline that other issues made on purpose, each with the
+# commit that made it: {table: {"table": why, "columns": {column: why}, "rows": {row: why},
+# "cells": {(row or "*" for every row, column): why}}}. Values not named here must be identical.
+VERDICTS = "the verdicts issue #25, 73438bc"
+_CLAIMS_COLUMNS = ("n", "method", "magnitude", "decision", "seeds_to_decide",
+                   "core_hours_to_decide", "to_decide")
+_T_INTERVAL = f"t intervals over seeds instead of the range ({VERDICTS})"
+SMOKE_CHANGES = {
+    "claims.csv": {
+        "columns": {c: f"the interval's n and method, the cost of deciding ({VERDICTS})"
+                    for c in _CLAIMS_COLUMNS},
+        "rows": {"cvae_and_qcvae_above_td3": "a claim added (73438bc)"},
+        "cells": {
+            ("*", "rule"): f"Holm over a claim's parts ({VERDICTS})",
+            ("*", "detail"): f"t intervals, n and p of each part, Holm ({VERDICTS}; 8bc7ada)",
+            ("nnpg_fails", "at_step"): "read at the paper's 2M (tables/paper/claims.yaml, 73438bc)",
+            ("nnpg_fails", "paper_step"): "the paper's 2M (tables/paper/claims.yaml, 73438bc)",
+            ("mu1.5_slower_late", "statistic"): "a slope of the later half (73438bc)",
+            ("dmc_ebp_ddpg_above_ddpg", "comparison"): "both pairs of the DMC claim (73438bc)",
+            ("alpha_all_above_td3", "comparison"): "alpha = 0 (w/ CVAE) left out (73438bc)",
+            ("noise_td3_halfcheetah_improves", "verdict"): f"the seed minimum named ({VERDICTS})",
+            ("toy_value_closer", "verdict"): f"the seed minimum named ({VERDICTS})",
+            ("toy_value_closer", "ci_low"): _T_INTERVAL,
+            ("toy_value_closer", "ci_high"): _T_INTERVAL,
+        },
+    },
+    "gym_results_vs_paper.csv": {
+        "columns": {c: "Welch's test against the paper, Holm (the first-column issue #26, 73438bc)"
+                    for c in ("welch_p", "holm_p", "differs")},
+    },
+    "hyperparameters.csv": {
+        "cells": {
+            **{("cvae_q_z", c): "the cvae_q_z default back to encoder (73438bc)"
+               for c in ("description", "valid", "ebp_ddpg", "ebp")},
+            **{("prior_z_clip", c): "one range check, written 'in (0, inf]' (73438bc)"
+               for c in ("description", "valid")},
+        },
+    },
+    "qcvae_mechanism.csv": {
+        "cells": {("*", f"{q}_{side}"): _T_INTERVAL for side in ("low", "high")
+                  for q in ("q_gap", "q_gap_late", "anchor_beats_actor", "final_return")},
+    },
+    "settings.csv": {"table": "the settings table added (the config issue #29, 73438bc)"},
+}
 BUDGET = {"steps": 600, "start_steps": 200, "eval_every": 300, "eval_episodes": 2,
           "diag_every": 100, "batch_size": 64, "hidden": 32, "checkpoint_every": 0}
 EBP = {"cvae_hidden": 32, "cvae_q_z": "prior", "decay_every": 200}
@@ -85,20 +143,133 @@ def train_digests(names) -> dict:
     return out
 
 
-def smoke_tables(results: Path) -> list:
-    """The CSVs under the results folder's tables/ folders but the wall-clock ones."""
+def smoke_tables(results: Path) -> dict:
+    """{path relative to results: path} of the CSVs in the results folder's tables/ folders but
+    the wall-clock ones."""
     files = sorted(p for p in results.rglob("*.csv") if "tables" in p.relative_to(results).parts
                    and not p.name.endswith(TIME_TABLE))
     if not files:
         sys.exit(f"error: no tables/*.csv under {results}: give the smoke workflow's results "
                  f"folder")
-    return files
+    return {str(p.relative_to(results)): p for p in files}
 
 
-def smoke_digests(results: Path) -> dict:
-    """{path relative to results: sha256} of each of smoke_tables(results)."""
-    return {str(p.relative_to(results)): hashlib.sha256(p.read_bytes()).hexdigest()
-            for p in smoke_tables(results)}
+def read_table(path: Path) -> tuple:
+    """(header, rows) of a CSV, the SMOKE_TIME_COLUMNS removed."""
+    rows = list(csv.reader(path.open(newline="")))
+    header = rows[0] if rows else []
+    keep = [j for j, name in enumerate(header) if name not in SMOKE_TIME_COLUMNS]
+    return [header[j] for j in keep], [[row[j] for j in keep] for row in rows[1:]]
+
+
+def table_text(header: list, rows: list) -> str:
+    text = io.StringIO()
+    csv.writer(text, lineterminator="\n").writerows([header, *rows])
+    return text.getvalue()
+
+
+def compare_table(name: str, old: tuple, new: tuple, changes: dict) -> tuple:
+    """(declared, mismatches): lines naming each difference between the baseline table `old` and
+    the table `new` (both (header, rows)), split by whether `changes` (SMOKE_CHANGES[name])
+    declares it. Rows are matched by SMOKE_KEYS[name]; the rows both have keep their order."""
+    declared, bad = [], []
+
+    def note(is_declared, what):
+        (declared if is_declared else bad).append(f"{name}: {what}")
+
+    (old_header, old_rows), (new_header, new_rows) = old, new
+    for column in new_header:
+        if column not in old_header:
+            why = changes.get("columns", {}).get(column)
+            note(why, f"column {column} added" + (f" ({why})" if why else ""))
+    for column in old_header:
+        if column not in new_header:
+            note(False, f"column {column} is gone")
+    key = SMOKE_KEYS.get(name, ())
+    if not key or not set(key) <= set(old_header) & set(new_header):
+        note(False, f"no key columns {key or '(none in SMOKE_KEYS)'} to match rows by")
+        return declared, bad
+
+    def by_key(header, rows):
+        at = [header.index(c) for c in key]
+        keyed = {}
+        for row in rows:
+            keyed.setdefault("/".join(row[j] for j in at), []).append(dict(zip(header, row)))
+        return keyed
+
+    old_keyed, new_keyed = by_key(*old), by_key(*new)
+    for row, found in {**old_keyed, **new_keyed}.items():
+        if len(old_keyed.get(row, ())) > 1 or len(new_keyed.get(row, ())) > 1:
+            note(False, f"row {row} is there more than once")
+        elif row not in new_keyed:
+            note(False, f"row {row} is gone")
+        elif row not in old_keyed:
+            why = changes.get("rows", {}).get(row)
+            note(why, f"row {row} added" + (f" ({why})" if why else ""))
+        else:
+            for column in old_header:
+                before, now = old_keyed[row][0][column], new_keyed[row][0].get(column)
+                if column in new_header and before != now:
+                    cells = changes.get("cells", {})
+                    why = cells.get((row, column)) or cells.get(("*", column))
+                    note(why, f"row {row}, column {column}: {before!r} -> {now!r}"
+                         + (f" ({why})" if why else ""))
+    both = [row for row in old_keyed if row in new_keyed]
+    if both != [row for row in new_keyed if row in old_keyed]:
+        note(False, "the rows both tables have are in another order")
+    return declared, bad
+
+
+def write_smoke(results: Path) -> dict:
+    """Copy the smoke tables (time columns removed) into SMOKE_BASELINE; {name: sha256}."""
+    digests = {}
+    for name, path in smoke_tables(results).items():
+        text = table_text(*read_table(path))
+        (SMOKE_BASELINE / name).parent.mkdir(parents=True, exist_ok=True)
+        (SMOKE_BASELINE / name).write_text(text)
+        digests[name] = hashlib.sha256(text.encode()).hexdigest()
+    return digests
+
+
+def check_smoke(results: Path, recorded: dict) -> int:
+    """Compare a smoke run's tables with the baseline's; print the result; the mismatch count."""
+    now = smoke_tables(results)
+    identical = bad_count = 0
+    for name in sorted(set(recorded) | set(now)):
+        table = Path(name).name
+        if name not in now:
+            print(f"MISMATCH {name}: in the baseline, not made now")
+            bad_count += 1
+            continue
+        if name not in recorded:
+            why = SMOKE_CHANGES.get(table, {}).get("table")
+            print(f"{'declared' if why else 'MISMATCH'} {name}: a table the baseline has not"
+                  + (f" ({why})" if why else ""))
+            bad_count += not why
+            continue
+        if not (SMOKE_BASELINE / name).is_file():
+            sys.exit(f"error: {SMOKE_BASELINE.name}/{name}, the baseline's copy of the table, is "
+                     f"missing; take the baseline again with --write-smoke")
+        old = read_table(SMOKE_BASELINE / name)
+        if hashlib.sha256(table_text(*old).encode()).hexdigest() != recorded[name]:
+            sys.exit(f"error: {SMOKE_BASELINE.name}/{name} does not match its digest in "
+                     f"{BASELINE.name}: the baseline was edited; take it again with --write-smoke")
+        new = read_table(now[name])
+        if old == new:
+            identical += 1
+            print(f"identical {name}")
+            continue
+        declared, bad = compare_table(table, old, new, SMOKE_CHANGES.get(table, {}))
+        for line in declared:
+            print(f"declared {line}")
+        for line in bad:
+            print(f"MISMATCH {line}")
+        bad_count += len(bad)
+        if not bad:
+            print(f"identical {name} but for the declared changes above")
+    print(f"smoke tables: {identical} of {len(set(recorded) | set(now))} identical byte for byte, "
+          f"{bad_count} undeclared difference(s)")
+    return bad_count
 
 
 def smoke_commit(results: Path) -> str:
@@ -164,17 +335,17 @@ def main(argv=None):
                 sys.exit(f"error: no baseline for case(s) {', '.join(missing)}")
             recorded, now = {n: baseline[key][n] for n in args.only}, train_digests(args.only)
             commit = git_commit()
-        else:
-            recorded, now = baseline[key], smoke_digests(args.check_smoke)
-            commit = smoke_commit(args.check_smoke)
-        print(f"baseline taken at {baseline[key + '_commit']}; now at {commit}")
-        sys.exit(1 if compare(key, recorded, now) else 0)
+            print(f"baseline taken at {baseline[key + '_commit']}; now at {commit}")
+            sys.exit(1 if compare(key, recorded, now) else 0)
+        print(f"baseline taken at {baseline[key + '_commit']} ({baseline['smoke_command']}); "
+              f"now at {smoke_commit(args.check_smoke)}, to be made by {SMOKE_COMMAND}")
+        sys.exit(1 if check_smoke(args.check_smoke, baseline[key]) else 0)
     if args.write:
         baseline.update(training=train_digests(args.only), training_commit=git_commit(),
                         task=TASK, seeds=list(SEEDS), budget=BUDGET,
                         cases={n: list(c) for n, c in CASES.items()})
     else:
-        baseline.update(smoke_tables=smoke_digests(args.write_smoke),
+        baseline.update(smoke_tables=write_smoke(args.write_smoke),
                         smoke_tables_commit=smoke_commit(args.write_smoke),
                         smoke_command="snakemake all --cores 1 --configfile config/smoke.yaml")
     BASELINE.write_text(json.dumps(baseline, indent=1, sort_keys=True) + "\n")
