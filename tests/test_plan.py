@@ -218,6 +218,34 @@ def test_a_small_config_expands_into_cells_seed_groups_and_seed_folders(tmp_path
     assert records[1]["run_dir"] == f"{base}/seeds0-1/seed0"
 
 
+def test_the_settings_table_gets_each_variant_with_its_runs_and_their_resolved_settings(tmp_path):
+    """The settings table's input (Plan.settings_variants): variants in the config's order, a
+    duplicate under its own name with the shared run's settings, train.set and the variant's set
+    resolved over the defaults."""
+    cfg = minimal_config()
+    cfg["variants"]["td3_d1"] = {"algo": "td3", "set": {"policy_freq": 1}, "label": "TD3 (d=1)"}
+    cfg["variants"]["td3_again"] = {"algo": "td3"}
+    cfg["experiments"]["e"]["variants"] = ["ebp", "td3", "td3_d1", "td3_again"]
+    cfg["train"] = {"set": {"hidden": 16}}
+    plan = plan_of(cfg, tmp_path)
+    out = plan.settings_variants()
+    assert list(out) == ["ebp", "td3", "td3_d1", "td3_again"]
+    assert {v: (out[v]["algo"], out[v]["label"]) for v in out} == {
+        "ebp": ("ebp", "EBP"), "td3": ("td3", "TD3"), "td3_d1": ("td3", "TD3 (d=1)"),
+        "td3_again": ("td3", "td3_again")}
+    runs = out["td3_d1"]["runs"]
+    assert [(r["experiment"], r["task"], r["seed"]) for r in runs] == [
+        ("e", "HalfCheetah-v5", 0), ("e", "HalfCheetah-v5", 1)]
+    assert runs[1]["run_json"] == (f"{tmp_path}/results/runs/HalfCheetah-v5/td3_d1/"
+                                   "steps100-eval50/seed1/run.json")
+    planned = runs[0]["planned"]
+    assert (planned["policy_freq"], planned["hidden"], planned["steps"]) == (1, 16, 100)
+    assert planned["tau"] == 0.005  # a default the config does not name (Table 4)
+    assert out["td3"]["runs"][0]["planned"]["policy_freq"] == 2
+    assert out["td3_again"]["runs"][0]["planned"] == out["td3"]["runs"][0]["planned"]
+    assert out["td3_again"]["runs"][0]["run_json"] == out["td3"]["runs"][0]["run_json"]
+
+
 def test_one_seed_per_job_names_the_seed_folder_directly(tmp_path):
     plan = plan_of(minimal_config(), tmp_path)
     key = ("HalfCheetah-v5", "ebp", "steps100-eval50")

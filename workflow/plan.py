@@ -567,6 +567,29 @@ class Plan:
                 out.update(f"{r['run_dir']}/{n}" for n in names)
         return sorted(out)
 
+    def settings_variants(self):
+        """The settings table's variants (analysis/settings_table.py), in the config's order:
+        each variant the experiments use, its algorithm, label and runs, every run with its
+        run.json and the settings the config resolves it to (the variant's set + train.set + the
+        experiment's budget), shown while the run is not made yet."""
+        out, resolved = {}, {}
+        for ename, e in self.experiments.items():
+            tag = self.budget_tag(e["budget"])
+            for r in self.records(ename):
+                v = r["variant"]
+                spec = out.setdefault(v, {"algo": self.variants[v]["algo"],
+                                          "label": self.label(v), "runs": []})
+                key = (r["task"], self.canonical[v], tag)
+                if key not in resolved:
+                    cell = self.cells[key]
+                    hp = {**cell["overrides"], "steps": cell["steps"]}
+                    installed = self.algo_tables.get(cell["algo"]) is not None
+                    resolved[key] = registry.resolve(cell["algo"], hp) if installed else hp
+                spec["runs"].append({"run_json": f"{r['run_dir']}/run.json",
+                                     "planned": resolved[key], "experiment": ename,
+                                     "task": r["task"], "seed": r["seed"]})
+        return out
+
     # -- runs from bundles (analysis/bundle.py, docs/results.md)
     def _load_imports(self):
         """Open and check every bundle of `imports`, then decide for each planned run whether

@@ -16,7 +16,6 @@ REPO = Path(workflow.basedir).resolve()
 if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
 
-from algorithms import registry  # noqa: E402
 from analysis.io import split_bundle_path  # noqa: E402
 from analysis.names import QCVAE_ALGOS  # noqa: E402
 from workflow import results_lock  # noqa: E402
@@ -234,26 +233,7 @@ def settings_inputs(wildcards):
 
 
 def settings_variants(wildcards):
-    """The settings table's variants (analysis/settings_table.py), in the config's order: each
-    variant the experiments use, its algorithm, label and runs, every run with its run.json and
-    the settings the config resolves it to (the variant's set + train.set + the experiment's
-    budget), shown while the run is not made yet."""
-    out, resolved = {}, {}
-    for ename, e in PLAN.experiments.items():
-        tag = PLAN.budget_tag(e["budget"])
-        for r in PLAN.records(ename):
-            v = r["variant"]
-            spec = out.setdefault(v, {"algo": PLAN.variants[v]["algo"], "label": PLAN.label(v),
-                                      "runs": []})
-            key = (r["task"], PLAN.canonical[v], tag)
-            if key not in resolved:
-                cell = PLAN.cells[key]
-                hp = {**cell["overrides"], "steps": cell["steps"]}
-                installed = PLAN.algo_tables.get(cell["algo"]) is not None
-                resolved[key] = registry.resolve(cell["algo"], hp) if installed else hp
-            spec["runs"].append({"run_json": f"{r['run_dir']}/run.json", "planned": resolved[key],
-                                 "experiment": ename, "task": r["task"], "seed": r["seed"]})
-    return out
+    return PLAN.settings_variants()
 
 
 def pooled_tidy(kind):
