@@ -246,6 +246,29 @@ def test_the_settings_table_gets_each_variant_with_its_runs_and_their_resolved_s
     assert out["td3_again"]["runs"][0]["run_json"] == out["td3"]["runs"][0]["run_json"]
 
 
+def test_a_train_job_gets_its_command_line_from_the_plan(tmp_path):
+    """Plan.train_arguments: what differs from the defaults as --set (a boolean as the CLI reads
+    it, sorted), --until only for a pause short of the budget, --track, the group's folder."""
+    cfg = minimal_config()
+    cfg["variants"]["ebp_nopgc"] = {"algo": "ebp", "set": {"pgc": False, "alpha": 0.05}}
+    cfg["experiments"]["e"].update(variants=["td3", "ebp_nopgc"], seeds=[0, 1], until=50)
+    cfg["train"] = {"seeds_per_job": 2, "track": ["tensorboard"],
+                    "set": {"hidden": 16, "diag_every": 50}}
+    plan = plan_of(cfg, tmp_path / "with space")
+    folder = f"{tmp_path}/with space/results/runs/HalfCheetah-v5/ebp_nopgc/steps100-eval50/seeds0-1"
+    assert plan.train_arguments("HalfCheetah-v5", "ebp_nopgc", "steps100-eval50", (0, 1)) == (
+        "--algo ebp --task HalfCheetah-v5 --seed 0 1 --steps 100 --until 50 "
+        "--set alpha=0.05 diag_every=50 eval_every=50 hidden=16 pgc=false --track tensorboard "
+        f"--out '{folder}'")
+    cfg["experiments"]["e"].pop("until")
+    cfg.pop("results")
+    cfg["train"] = {}
+    plan = plan_of(cfg, tmp_path)
+    assert plan.train_arguments("HalfCheetah-v5", "td3", "steps100-eval50", (1,)) == (
+        "--algo td3 --task HalfCheetah-v5 --seed 1 --steps 100 --set eval_every=50 "
+        f"--out {tmp_path}/results/runs/HalfCheetah-v5/td3/steps100-eval50")
+
+
 def test_one_seed_per_job_names_the_seed_folder_directly(tmp_path):
     plan = plan_of(minimal_config(), tmp_path)
     key = ("HalfCheetah-v5", "ebp", "steps100-eval50")

@@ -5,6 +5,7 @@ Plain Python, importable without a running Snakemake (tests/test_plan.py builds 
 workflow/rules/common.smk builds the one plan of a workflow and turns a PlanError into
 Snakemake's one-line stop."""
 import json
+import shlex
 import sys
 from pathlib import Path
 
@@ -522,6 +523,24 @@ class Plan:
                   f"{info.get('step')}){more}; delete their run.json (the checkpoint stays) "
                   "and rerun to resume them (docs/checkpoint.md)", file=sys.stderr)
         return records
+
+    def train_arguments(self, task, variant, tag, group):
+        """The arguments of the train job of one seed group (workflow/rules/train.smk) but
+        --threads, --device and --diverged-ok, quoted for a shell: the algorithm, task, seeds,
+        budget, the stage it pauses at (--until, when short of the budget), the settings that
+        differ from the defaults (--set), the live views (--track) and the group's folder."""
+        cell = self.cells[(task, variant, tag)]
+        args = ["--algo", cell["algo"], "--task", task, "--seed", *map(str, group),
+                "--steps", str(cell["steps"])]
+        if cell["stage"] < cell["steps"]:
+            args += ["--until", str(cell["stage"])]
+        if cell["overrides"]:  # booleans as the CLI's parser reads them
+            args += ["--set", *(f"{k}={str(v).lower() if isinstance(v, bool) else v}"
+                                for k, v in sorted(cell["overrides"].items()))]
+        if self.train["track"]:
+            args += ["--track", *self.train["track"]]
+        args += ["--out", self.group_dir(task, variant, tag, group)]
+        return " ".join(shlex.quote(a) for a in args)
 
     def group_dir(self, task, variant, tag, group):
         base = f"{self.root}/runs/{task}/{variant}/{tag}"

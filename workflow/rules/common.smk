@@ -3,7 +3,6 @@
 # See docs/workflow.md for the config format and every choice made here.
 import os
 import re
-import shlex
 import sys
 from pathlib import Path
 
@@ -87,33 +86,15 @@ TRAIN_BENCHMARK = f"{RESULTS}/benchmarks/train/{{task}}/{{variant}}/{{budget}}/{
 TRAIN_LOG = f"{RESULTS}/logs/train/{{task}}/{{variant}}/{{budget}}/{_GROUP}.log"
 
 
-def _cell(wildcards):
-    key = (wildcards.task, wildcards.variant, wildcards.budget)
-    if key not in PLAN.cells:
-        raise WorkflowError(f"no run {'/'.join(key)} in the config")
-    return PLAN.cells[key]
-
-
 def _group_seeds(wildcards):
     return [int(wildcards[s]) for s in SLOTS]
 
 
-def train_seeds(wildcards):
-    return " ".join(map(str, _group_seeds(wildcards)))
-
-
-def train_algo(wildcards):
-    return _cell(wildcards)["algo"]
-
-
-def train_steps(wildcards):
-    return _cell(wildcards)["steps"]
-
-
-def train_until(wildcards):
-    """--until STAGE when the run pauses short of its budget (empty: it runs to the end)."""
-    cell = _cell(wildcards)
-    return f"--until {cell['stage']}" if cell["stage"] < cell["steps"] else ""
+def train_arguments(wildcards):
+    key = (wildcards.task, wildcards.variant, wildcards.budget)
+    if key not in PLAN.cells:
+        raise WorkflowError(f"no run {'/'.join(key)} in the config")
+    return PLAN.train_arguments(*key, tuple(_group_seeds(wildcards)))
 
 
 def train_stage_marker(wildcards):
@@ -121,26 +102,6 @@ def train_stage_marker(wildcards):
     key = (wildcards.task, wildcards.variant, wildcards.budget)
     marker = PLAN.stage_marker(*key, tuple(_group_seeds(wildcards)))
     return [marker] if os.path.exists(marker) else []
-
-
-def _fmt_value(value):
-    return str(value).lower() if isinstance(value, bool) else str(value)
-
-
-def train_overrides(wildcards):
-    """--set arguments (empty: no --set)."""
-    items = [f"{k}={_fmt_value(v)}" for k, v in sorted(_cell(wildcards)["overrides"].items())]
-    return f"--set {' '.join(shlex.quote(i) for i in items)}" if items else ""
-
-
-def train_track(wildcards):
-    """--track NAMES when the config asks for live views (empty: none)."""
-    return f"--track {' '.join(PLAN.train['track'])}" if PLAN.train["track"] else ""
-
-
-def train_out(wildcards):
-    group = tuple(_group_seeds(wildcards))
-    return PLAN.group_dir(wildcards.task, wildcards.variant, wildcards.budget, group)
 
 
 def train_resources():

@@ -17,13 +17,7 @@ rule train:
     benchmark:
         TRAIN_BENCHMARK
     params:
-        algo=train_algo,
-        seeds=train_seeds,
-        steps=train_steps,
-        until=train_until,
-        overrides=train_overrides,
-        track=train_track,
-        out=train_out,
+        args=train_arguments,  # the plan's (workflow/plan.py, Plan.train_arguments)
         device=PLAN.train["device"],
         python=PYTHON,
         pythonpath=PYTHONPATH,
@@ -40,7 +34,5 @@ rule train:
     shell:
         "OMP_NUM_THREADS={threads} MKL_NUM_THREADS={threads} "
         "PYTHONPATH={params.pythonpath:q}${{PYTHONPATH:+:$PYTHONPATH}} "
-        "{params.python:q} -m algorithms.train --algo {params.algo} --task {wildcards.task} "
-        "--seed {params.seeds} --steps {params.steps} {params.until} {params.overrides} {params.track} "
-        "--out {params.out:q} --threads {threads} --device {params.device} --diverged-ok "
-        "> {log:q} 2>&1"
+        "{params.python:q} -m algorithms.train {params.args} --threads {threads} "
+        "--device {params.device} --diverged-ok > {log:q} 2>&1"
