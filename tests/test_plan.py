@@ -256,17 +256,43 @@ def test_a_train_job_gets_its_command_line_from_the_plan(tmp_path):
                     "set": {"hidden": 16, "diag_every": 50}}
     plan = plan_of(cfg, tmp_path / "with space")
     folder = f"{tmp_path}/with space/results/runs/HalfCheetah-v5/ebp_nopgc/steps100-eval50/seeds0-1"
-    assert plan.train_arguments("HalfCheetah-v5", "ebp_nopgc", "steps100-eval50", (0, 1)) == (
-        "--algo ebp --task HalfCheetah-v5 --seed 0 1 --steps 100 --until 50 "
-        "--set alpha=0.05 diag_every=50 eval_every=50 hidden=16 pgc=false --track tensorboard "
-        f"--out '{folder}'")
+    assert plan.train_arguments("HalfCheetah-v5", "ebp_nopgc", "steps100-eval50", (0, 1)) == {
+        "algo": "ebp", "seeds": "0 1", "steps": "100", "until": "--until 50",
+        "overrides": "--set alpha=0.05 diag_every=50 eval_every=50 hidden=16 pgc=false",
+        "track": "--track tensorboard", "out": folder}  # the rule quotes out itself
     cfg["experiments"]["e"].pop("until")
     cfg.pop("results")
     cfg["train"] = {}
     plan = plan_of(cfg, tmp_path)
-    assert plan.train_arguments("HalfCheetah-v5", "td3", "steps100-eval50", (1,)) == (
-        "--algo td3 --task HalfCheetah-v5 --seed 1 --steps 100 --set eval_every=50 "
-        f"--out {tmp_path}/results/runs/HalfCheetah-v5/td3/steps100-eval50")
+    assert plan.train_arguments("HalfCheetah-v5", "td3", "steps100-eval50", (1,)) == {
+        "algo": "td3", "seeds": "1", "steps": "100", "until": "", "overrides": "--set eval_every=50",
+        "track": "", "out": f"{tmp_path}/results/runs/HalfCheetah-v5/td3/steps100-eval50"}
+
+
+def test_the_analysis_rules_inputs_of_an_experiment(tmp_path):
+    """The gains and runtime tables' inputs from the plan: repository files as absolute paths,
+    the optional ones only where the experiment names them."""
+    repo = ROOT
+    cfg = minimal_config()
+    cfg["experiments"]["e"].update(paper_results="tables/paper/gym_results.csv",
+                                   runtime_paper="tables/paper/runtime.csv", tables=["gains"],
+                                   gains={"target": "ebp", "baseline": "td3",
+                                          "outside": "studies/first_column/outside_td3.csv"})
+    plan = plan_of(cfg, tmp_path)
+    tidy = f"{tmp_path}/results/tidy/e.csv"
+    assert plan.gains_inputs("e") == {
+        "tidy": tidy, "paper": str(repo / "tables/paper/gym_results.csv"),
+        "outside": str(repo / "studies/first_column/outside_td3.csv")}
+    assert plan.paper_results("e") == str(repo / "tables/paper/gym_results.csv")
+    assert plan.runtime_paper("e") == str(repo / "tables/paper/runtime.csv")
+    runtime = plan.runtime_inputs("e")
+    assert runtime["tidy"] == tidy and len(runtime["runs"]) == 4  # 2 variants x 2 seeds
+    assert all(f.endswith("/run.json") for f in runtime["runs"])
+    assert runtime["benchmarks"] == sorted(
+        f"{tmp_path}/results/benchmarks/train/HalfCheetah-v5/{v}/steps100-eval50/seed{s}.tsv"
+        for v in ("td3", "ebp") for s in (0, 1))
+    assert plan.settings_inputs() == sorted(runtime["runs"])
+    assert plan.curve_descriptors("e") == [] and plan.curve_files("e") == []
 
 
 def test_one_seed_per_job_names_the_seed_folder_directly(tmp_path):

@@ -229,6 +229,25 @@ SHIPPED_CONFIGS = sorted(str(p.relative_to(ROOT)) for p in
                           *ROOT.glob("studies/*/config.yaml")])
 
 
+# The train rule's shell command as every finished run of the workflow was made with it. Its text
+# is Snakemake's "code" rerun trigger (profiles/default/config.yaml): a change makes Snakemake
+# delete the outputs of every finished train job in a user's results and train them again. What
+# a job passes changes through the params (the plan's train_arguments), never through this text.
+TRAIN_SHELL = (
+    '"OMP_NUM_THREADS={threads} MKL_NUM_THREADS={threads} "\n'
+    '        "PYTHONPATH={params.pythonpath:q}${{PYTHONPATH:+:$PYTHONPATH}} "\n'
+    '        "{params.python:q} -m algorithms.train --algo {params.algo} --task {wildcards.task} "\n'
+    '        "--seed {params.seeds} --steps {params.steps} {params.until} {params.overrides} '
+    '{params.track} "\n'
+    '        "--out {params.out:q} --threads {threads} --device {params.device} --diverged-ok "\n'
+    '        "> {log:q} 2>&1"\n')
+
+
+def test_the_train_rules_command_text_is_the_one_finished_runs_were_made_with():
+    rule = (ROOT / "workflow" / "rules" / "train.smk").read_text()
+    assert rule.split("    shell:\n        ", 1)[1] == TRAIN_SHELL
+
+
 def test_every_config_is_checked():
     assert {"config/config.yaml", "config/smoke.yaml", "config/paper.yaml",
             "studies/ebp_mechanism/config.yaml", "studies/readings/config.yaml",

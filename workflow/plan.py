@@ -525,22 +525,21 @@ class Plan:
         return records
 
     def train_arguments(self, task, variant, tag, group):
-        """The arguments of the train job of one seed group (workflow/rules/train.smk) but
-        --threads, --device and --diverged-ok, quoted for a shell: the algorithm, task, seeds,
-        budget, the stage it pauses at (--until, when short of the budget), the settings that
-        differ from the defaults (--set), the live views (--track) and the group's folder."""
+        """The arguments of the train job of one seed group (workflow/rules/train.smk fills them
+        into its command line, beside --task, --threads, --device and --diverged-ok), each
+        quoted for a shell, "" where it is left out: algo, seeds, steps, until (--until STAGE
+        when the run pauses short of its budget), overrides (--set with what differs from the
+        defaults), track (--track with the live views) and out (the group's folder)."""
         cell = self.cells[(task, variant, tag)]
-        args = ["--algo", cell["algo"], "--task", task, "--seed", *map(str, group),
-                "--steps", str(cell["steps"])]
-        if cell["stage"] < cell["steps"]:
-            args += ["--until", str(cell["stage"])]
-        if cell["overrides"]:  # booleans as the CLI's parser reads them
-            args += ["--set", *(f"{k}={str(v).lower() if isinstance(v, bool) else v}"
-                                for k, v in sorted(cell["overrides"].items()))]
-        if self.train["track"]:
-            args += ["--track", *self.train["track"]]
-        args += ["--out", self.group_dir(task, variant, tag, group)]
-        return " ".join(shlex.quote(a) for a in args)
+        overrides = [f"{k}={str(v).lower() if isinstance(v, bool) else v}"  # as the CLI reads
+                     for k, v in sorted(cell["overrides"].items())]
+        track = self.train["track"]
+        return {"algo": shlex.quote(cell["algo"]), "seeds": " ".join(map(str, group)),
+                "steps": str(cell["steps"]),
+                "until": f"--until {cell['stage']}" if cell["stage"] < cell["steps"] else "",
+                "overrides": f"--set {' '.join(map(shlex.quote, overrides))}" if overrides else "",
+                "track": f"--track {' '.join(map(shlex.quote, track))}" if track else "",
+                "out": self.group_dir(task, variant, tag, group)}
 
     def group_dir(self, task, variant, tag, group):
         base = f"{self.root}/runs/{task}/{variant}/{tag}"
@@ -741,6 +740,48 @@ class Plan:
                                      "with different budgets")
 
     # -- outputs
+    # -- the analysis rules' inputs, per experiment (workflow/rules/analysis.smk)
+    def curve_sets(self, experiment):
+        names = self.cfg["experiments"][experiment].get("curves") or []
+        return [self.curves[n] for n in names]
+
+    def curve_descriptors(self, experiment):
+        """The outside curve sets the experiment shows: their descriptor files."""
+        return [c.descriptor for c in self.curve_sets(experiment)]
+
+    def curve_files(self, experiment):
+        return sorted({f for c in self.curve_sets(experiment) for f in (c.descriptor, c.csv)})
+
+    def runtime_inputs(self, experiment):
+        """The runtime table's inputs: the runs' run.json, the processes' benchmark TSVs (or the
+        bundles holding them), and the tidy table (for the provenance sidecar)."""
+        benchmarks = self.benchmark_files(experiment).values()
+        files = {(split_bundle_path(p) or (p,))[0] for paths in benchmarks for p in paths}
+        return {"runs": self.run_files(experiment, ("run.json",)), "benchmarks": sorted(files),
+                "tidy": f"{self.root}/tidy/{experiment}.csv"}
+
+    def runtime_paper(self, experiment):
+        ref = self.experiments[experiment]["runtime_paper"]
+        return repo_path(ref) if ref else None
+
+    def paper_results(self, experiment):
+        return repo_path(self.experiments[experiment]["paper_results"])
+
+    def gains_inputs(self, experiment):
+        """The gains table's inputs: the tidy table, the paper's results, the optional CSVs."""
+        e = self.experiments[experiment]
+        files = {"tidy": f"{self.root}/tidy/{experiment}.csv",
+                 "paper": repo_path(e["paper_results"])}
+        for key in ("versions", "outside"):
+            if e["gains"].get(key):
+                files[key] = repo_path(e["gains"][key])
+        return files
+
+    def settings_inputs(self):
+        """Every planned run's run.json (or the bundle holding it): the settings table follows
+        the runs, and is remade when one of them changes."""
+        return sorted({f for e in self.experiments for f in self.run_files(e, ("run.json",))})
+
     def tidy_files(self, experiment):
         base = f"{self.root}/tidy/{experiment}"
         return [f"{base}.csv", f"{base}_diagnostics.csv", f"{base}_value_profiles.csv",

@@ -15,7 +15,6 @@ REPO = Path(workflow.basedir).resolve()
 if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
 
-from analysis.io import split_bundle_path  # noqa: E402
 from analysis.names import QCVAE_ALGOS  # noqa: E402
 from workflow import results_lock  # noqa: E402
 from workflow.plan import Plan, PlanError, repo_path  # noqa: E402
@@ -90,11 +89,14 @@ def _group_seeds(wildcards):
     return [int(wildcards[s]) for s in SLOTS]
 
 
-def train_arguments(wildcards):
-    key = (wildcards.task, wildcards.variant, wildcards.budget)
-    if key not in PLAN.cells:
-        raise WorkflowError(f"no run {'/'.join(key)} in the config")
-    return PLAN.train_arguments(*key, tuple(_group_seeds(wildcards)))
+def train_argument(name):
+    """A param function of the train rule: argument `name` of the plan's Plan.train_arguments."""
+    def get(wildcards):
+        key = (wildcards.task, wildcards.variant, wildcards.budget)
+        if key not in PLAN.cells:
+            raise WorkflowError(f"no run {'/'.join(key)} in the config")
+        return PLAN.train_arguments(*key, tuple(_group_seeds(wildcards)))[name]
+    return get
 
 
 def train_stage_marker(wildcards):
@@ -127,70 +129,31 @@ def results_prefix(wildcards, output):
     return output_prefix(wildcards, output).removesuffix("_vs_paper")
 
 
-def tidy_inputs(wildcards):
-    return PLAN.run_files(wildcards.experiment)
-
-
-def tidy_records(wildcards):
-    return PLAN.records(wildcards.experiment)
-
-
-def _experiment_curves(wildcards):
-    names = PLAN.cfg["experiments"][wildcards.experiment].get("curves") or []
-    return [PLAN.curves[n] for n in names]
-
-
-def tidy_curves(wildcards):
-    """The outside curve sets the experiment shows: their descriptor files."""
-    return [c.descriptor for c in _experiment_curves(wildcards)]
-
-
-def tidy_curve_files(wildcards):
-    return sorted({f for c in _experiment_curves(wildcards) for f in (c.descriptor, c.csv)})
-
-
-def experiment_value(key):
+def of_experiment(method):
+    """An input or param function: the plan's `method` for the job's experiment."""
     def get(wildcards):
-        return PLAN.experiments[wildcards.experiment][key]
+        return method(wildcards.experiment)
     return get
 
 
-def experiment_labels(wildcards):
-    return PLAN.labels([wildcards.experiment])
+tidy_inputs = of_experiment(PLAN.run_files)
+tidy_records = of_experiment(PLAN.records)
+tidy_curves = of_experiment(PLAN.curve_descriptors)
+tidy_curve_files = of_experiment(PLAN.curve_files)
+runtime_inputs = of_experiment(PLAN.runtime_inputs)
+runtime_paper = of_experiment(PLAN.runtime_paper)
+paper_results = of_experiment(PLAN.paper_results)
+gains_inputs = of_experiment(PLAN.gains_inputs)
+experiment_benchmarks = of_experiment(PLAN.benchmark_files)
+experiment_labels = of_experiment(lambda e: PLAN.labels([e]))
 
 
-def runtime_inputs(wildcards):
-    benchmarks = PLAN.benchmark_files(wildcards.experiment).values()
-    files = {(split_bundle_path(p) or (p,))[0] for paths in benchmarks for p in paths}
-    return {"runs": PLAN.run_files(wildcards.experiment, ("run.json",)),
-            "benchmarks": sorted(files),
-            "tidy": f"{RESULTS}/tidy/{wildcards.experiment}.csv"}  # for the provenance sidecar
-
-
-def runtime_paper(wildcards):
-    ref = PLAN.experiments[wildcards.experiment]["runtime_paper"]
-    return repo_path(ref) if ref else None
-
-
-def paper_results(wildcards):
-    return repo_path(PLAN.experiments[wildcards.experiment]["paper_results"])
-
-
-def gains_inputs(wildcards):
-    """The gains table's inputs: the tidy table, the paper's results, the optional CSVs."""
-    e = PLAN.experiments[wildcards.experiment]
-    files = {"tidy": f"{RESULTS}/tidy/{wildcards.experiment}.csv",
-             "paper": repo_path(e["paper_results"])}
-    for key in ("versions", "outside"):
-        if e["gains"].get(key):
-            files[key] = repo_path(e["gains"][key])
-    return files
+def experiment_value(key):
+    return of_experiment(lambda e: PLAN.experiments[e][key])
 
 
 def settings_inputs(wildcards):
-    """Every planned run's run.json (or the bundle holding it): the settings table follows the
-    runs, and is remade when one of them changes."""
-    return sorted({f for e in PLAN.experiments for f in PLAN.run_files(e, ("run.json",))})
+    return PLAN.settings_inputs()
 
 
 def settings_variants(wildcards):
@@ -199,10 +162,6 @@ def settings_variants(wildcards):
 
 def pooled_tidy(kind):
     return [f"{RESULTS}/tidy/{e}.csv" for e in PLAN.pool(kind)]
-
-
-def experiment_benchmarks(wildcards):
-    return PLAN.benchmark_files(wildcards.experiment)
 
 
 REFERENCE_SCORES = repo_path(PLAN.analysis["reference_scores"])

@@ -17,7 +17,15 @@ rule train:
     benchmark:
         TRAIN_BENCHMARK
     params:
-        args=train_arguments,  # the plan's (workflow/plan.py, Plan.train_arguments)
+        # the plan's (Plan.train_arguments); the shell command below stays as it is: its text is
+        # Snakemake's "code" rerun trigger, and a change would retrain every finished run
+        algo=train_argument("algo"),
+        seeds=train_argument("seeds"),
+        steps=train_argument("steps"),
+        until=train_argument("until"),
+        overrides=train_argument("overrides"),
+        track=train_argument("track"),
+        out=train_argument("out"),
         device=PLAN.train["device"],
         python=PYTHON,
         pythonpath=PYTHONPATH,
@@ -34,5 +42,7 @@ rule train:
     shell:
         "OMP_NUM_THREADS={threads} MKL_NUM_THREADS={threads} "
         "PYTHONPATH={params.pythonpath:q}${{PYTHONPATH:+:$PYTHONPATH}} "
-        "{params.python:q} -m algorithms.train {params.args} --threads {threads} "
-        "--device {params.device} --diverged-ok > {log:q} 2>&1"
+        "{params.python:q} -m algorithms.train --algo {params.algo} --task {wildcards.task} "
+        "--seed {params.seeds} --steps {params.steps} {params.until} {params.overrides} {params.track} "
+        "--out {params.out:q} --threads {threads} --device {params.device} --diverged-ok "
+        "> {log:q} 2>&1"
