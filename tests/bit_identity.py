@@ -17,8 +17,12 @@ bytes carry a date), but the runtime tables and the columns that hold measured w
 baseline keeps the tables themselves (tests/bit_identity_smoke/, small), so that a check can say
 what differs: a table is identical byte for byte, or its rows (matched by SMOKE_KEYS) and columns
 hold the baseline's cells unchanged and every difference is one that SMOKE_CHANGES declares, with
-the commit that made it on purpose; anything else is a mismatch. The run to compare states the
-baseline's cvae_q_z default (tests/bit_identity_smoke.yaml, laid over config/smoke.yaml).
+the commit that made it on purpose; anything else is a mismatch, and so is a declaration that
+matches no difference. A declared cell may hold any value: to pin the tables as they are after
+the declared changes, take a new baseline from a run of that commit (--write-smoke; it records
+SMOKE_COMMAND) and empty SMOKE_CHANGES. The run to compare states the baseline's cvae_q_z
+default (tests/bit_identity_smoke.yaml, laid over config/smoke.yaml); a baseline with today's
+defaults needs no overlay.
 Not collected by pytest (no test_ prefix): minutes of CPU.
 """
 import argparse
@@ -113,15 +117,6 @@ CASES = {
 }
 
 
-def csv_digest(path: Path, drop=()) -> str:
-    """sha256 of a CSV with the columns `drop` removed (rows re-written as csv writes them)."""
-    rows = list(csv.reader(path.open(newline="")))
-    keep = [j for j, name in enumerate(rows[0] if rows else []) if name not in drop]
-    text = io.StringIO()
-    csv.writer(text, lineterminator="\n").writerows([[row[j] for j in keep] for row in rows])
-    return hashlib.sha256(text.getvalue().encode()).hexdigest()
-
-
 def train_digests(names) -> dict:
     """{case: {seed: {file: sha256}}}, every case trained in a fresh temporary folder."""
     import torch
@@ -154,40 +149,66 @@ def smoke_tables(results: Path) -> dict:
     return {str(p.relative_to(results)): p for p in files}
 
 
-def read_table(path: Path) -> tuple:
-    """(header, rows) of a CSV, the SMOKE_TIME_COLUMNS removed."""
-    rows = list(csv.reader(path.open(newline="")))
+def read_table(path: Path, drop=SMOKE_TIME_COLUMNS) -> tuple:
+    """(header, rows) of a CSV with the columns `drop` removed. A row whose number of fields is
+    not the header's (a blank line too) raises ValueError: no column could be trusted."""
+    with path.open(newline="") as handle:
+        rows = list(csv.reader(handle))
     header = rows[0] if rows else []
-    keep = [j for j, name in enumerate(header) if name not in SMOKE_TIME_COLUMNS]
+    for line, row in enumerate(rows[1:], start=2):
+        if len(row) != len(header):
+            raise ValueError(f"{path.name}: line {line} has {len(row)} fields, its header "
+                             f"{len(header)}")
+    keep = [j for j, name in enumerate(header) if name not in drop]
     return [header[j] for j in keep], [[row[j] for j in keep] for row in rows[1:]]
 
 
 def table_text(header: list, rows: list) -> str:
+    """The table as csv writes it ("" for an empty file)."""
+    if not header and not rows:
+        return ""
     text = io.StringIO()
     csv.writer(text, lineterminator="\n").writerows([header, *rows])
     return text.getvalue()
+
+
+def csv_digest(path: Path, drop=()) -> str:
+    """sha256 of a CSV with the columns `drop` removed (rows re-written as csv writes them)."""
+    return hashlib.sha256(table_text(*read_table(path, drop)).encode()).hexdigest()
 
 
 def compare_table(name: str, old: tuple, new: tuple, changes: dict) -> tuple:
     """(declared, mismatches): lines naming each difference between the baseline table `old` and
     the table `new` (both (header, rows)), split by whether `changes` (SMOKE_CHANGES[name])
     declares it. Rows are matched by SMOKE_KEYS[name]; the rows both have keep their order."""
-    declared, bad = [], []
+    declared, bad, used = [], [], set()
 
     def note(is_declared, what):
         (declared if is_declared else bad).append(f"{name}: {what}")
 
+    def declaration(kind, key):
+        """The reason `changes` gives for this difference (None: undeclared); marks it used."""
+        for k in (key, ("*", key[1])) if kind == "cells" else (key,):
+            if k in changes.get(kind, {}):
+                used.add((kind, k))
+                return changes[kind][k]
+        return None
+
     (old_header, old_rows), (new_header, new_rows) = old, new
     for column in new_header:
         if column not in old_header:
-            why = changes.get("columns", {}).get(column)
+            why = declaration("columns", column)
             note(why, f"column {column} added" + (f" ({why})" if why else ""))
     for column in old_header:
         if column not in new_header:
             note(False, f"column {column} is gone")
+    if ([c for c in old_header if c in new_header]
+            != [c for c in new_header if c in old_header]):
+        note(False, "the columns both tables have are in another order")
     key = SMOKE_KEYS.get(name, ())
     if not key or not set(key) <= set(old_header) & set(new_header):
-        note(False, f"no key columns {key or '(none in SMOKE_KEYS)'} to match rows by")
+        note(False, f"no key columns {key or '(none in SMOKE_KEYS)'} on both sides to match rows "
+                    "by")
         return declared, bad
 
     def by_key(header, rows):
@@ -204,19 +225,22 @@ def compare_table(name: str, old: tuple, new: tuple, changes: dict) -> tuple:
         elif row not in new_keyed:
             note(False, f"row {row} is gone")
         elif row not in old_keyed:
-            why = changes.get("rows", {}).get(row)
+            why = declaration("rows", row)
             note(why, f"row {row} added" + (f" ({why})" if why else ""))
         else:
             for column in old_header:
                 before, now = old_keyed[row][0][column], new_keyed[row][0].get(column)
                 if column in new_header and before != now:
-                    cells = changes.get("cells", {})
-                    why = cells.get((row, column)) or cells.get(("*", column))
+                    why = declaration("cells", (row, column))
                     note(why, f"row {row}, column {column}: {before!r} -> {now!r}"
                          + (f" ({why})" if why else ""))
     both = [row for row in old_keyed if row in new_keyed]
     if both != [row for row in new_keyed if row in old_keyed]:
         note(False, "the rows both tables have are in another order")
+    for kind in ("columns", "rows", "cells"):
+        for key in changes.get(kind, {}):
+            if (kind, key) not in used:  # a declaration must match: it is not a blank cheque
+                note(False, f"declared but not seen: {kind[:-1]} {key}")
     return declared, bad
 
 
@@ -254,12 +278,21 @@ def check_smoke(results: Path, recorded: dict) -> int:
         if hashlib.sha256(table_text(*old).encode()).hexdigest() != recorded[name]:
             sys.exit(f"error: {SMOKE_BASELINE.name}/{name} does not match its digest in "
                      f"{BASELINE.name}: the baseline was edited; take it again with --write-smoke")
-        new = read_table(now[name])
-        if old == new:
+        try:
+            new = read_table(now[name])
+        except ValueError as err:
+            print(f"MISMATCH {name}: {err}")
+            bad_count += 1
+            continue
+        changes = {k: v for k, v in SMOKE_CHANGES.get(table, {}).items() if k != "table"}
+        if old == new and not changes:
             identical += 1
             print(f"identical {name}")
             continue
-        declared, bad = compare_table(table, old, new, SMOKE_CHANGES.get(table, {}))
+        if "table" in SMOKE_CHANGES.get(table, {}):
+            print(f"MISMATCH {name}: declared as a new table, but the baseline has it")
+            bad_count += 1
+        declared, bad = compare_table(table, old, new, changes)
         for line in declared:
             print(f"declared {line}")
         for line in bad:
@@ -347,7 +380,7 @@ def main(argv=None):
     else:
         baseline.update(smoke_tables=write_smoke(args.write_smoke),
                         smoke_tables_commit=smoke_commit(args.write_smoke),
-                        smoke_command="snakemake all --cores 1 --configfile config/smoke.yaml")
+                        smoke_command=SMOKE_COMMAND)
     BASELINE.write_text(json.dumps(baseline, indent=1, sort_keys=True) + "\n")
     print(f"wrote {BASELINE.relative_to(ROOT)}")
 

@@ -1,6 +1,11 @@
 """The smoke tables' comparison of tests/bit_identity.py on hand-made tables: what it reads as
 identical, as declared and as a mismatch."""
-from tests.bit_identity import compare_table, read_table, table_text
+import hashlib
+
+import pytest
+
+from tests import bit_identity
+from tests.bit_identity import check_smoke, compare_table, read_table, table_text
 
 HEADER = ["task", "variant", "mean"]
 ROWS = [["Hopper-v5", "td3", "600"], ["Hopper-v5", "ebp", "2300"]]
@@ -67,3 +72,53 @@ def test_a_column_declared_for_every_row_covers_each_row_of_it_and_no_other_colu
     declared, bad = compare_table(KEYED, old, new, {"cells": {("*", "rule"): "reworded"}})
     assert len(declared) == 2 and all(line.endswith("(reworded)") for line in declared)
     assert bad == [f"{KEYED}: row Hopper-v5/200000/td3, column mean: '600' -> '601'"]
+
+
+def test_columns_in_another_order_a_declaration_never_seen_and_a_key_on_one_side_are_mismatches():
+    old = table([*HEADER, "std"], [[*r, "1"] for r in ROWS])
+    swapped = (["task", "step", "variant", "std", "mean"], [[*r[:3], r[4], r[3]] for r in old[1]])
+    assert compare_table(KEYED, old, swapped, {})[1] == [
+        f"{KEYED}: the columns both tables have are in another order"]
+    assert compare_table(KEYED, old, old, {"columns": {"welch_p": "x"}})[1] == [
+        f"{KEYED}: declared but not seen: column welch_p"]
+    no_step = (["task", "variant", "mean", "std"], [[r[0], *r[2:]] for r in old[1]])
+    bad = compare_table(KEYED, old, no_step, {})[1]
+    assert bad[0] == f"{KEYED}: column step is gone" and "no key columns" in bad[-1]
+    empty = (["task", "step", "variant", "mean", "std"], [])
+    assert compare_table(KEYED, empty, empty, {}) == ([], [])
+    assert compare_table(KEYED, empty, old, {})[1] == [
+        f"{KEYED}: row Hopper-v5/200000/td3 added", f"{KEYED}: row Hopper-v5/200000/ebp added"]
+
+
+def test_a_row_with_another_number_of_fields_than_its_header_is_refused(tmp_path):
+    path = tmp_path / "t.csv"
+    for text in ("a,b\n1\n", "a,b\n1,2,3\n", "a,b\n1,2\n\n"):
+        path.write_text(text)
+        with pytest.raises(ValueError, match="line [23] has [013] fields, its header 2"):
+            read_table(path)
+    path.write_text("")
+    assert read_table(path) == ([], []) and table_text(*read_table(path)) == ""
+
+
+def test_check_smoke_reads_tables_made_gone_new_and_an_edited_baseline(tmp_path, monkeypatch, capsys):
+    baseline, results = tmp_path / "baseline", tmp_path / "results"
+    for folder in (baseline / "tables", results / "tables"):
+        folder.mkdir(parents=True)
+    text = "task,step,variant,mean\nHopper-v5,200000,td3,600\n"
+    (baseline / "tables" / "gym_results_vs_paper.csv").write_text(text)
+    recorded = {"tables/gym_results_vs_paper.csv": hashlib.sha256(text.encode()).hexdigest()}
+    monkeypatch.setattr(bit_identity, "SMOKE_BASELINE", baseline)
+    monkeypatch.setattr(bit_identity, "SMOKE_CHANGES", {"settings.csv": {"table": "new"}})
+    (results / "tables" / "gym_results_vs_paper.csv").write_text(text)
+    (results / "tables" / "x_runtime.csv").write_text("wall_s\n1\n")  # wall clock: not read
+    assert check_smoke(results, recorded) == 0
+    (results / "tables" / "settings.csv").write_text("variant,hyperparameter\n")  # declared
+    (results / "tables" / "claims.csv").write_text("id\n")  # new, undeclared
+    assert check_smoke(results, recorded) == 1
+    assert "MISMATCH tables/claims.csv: a table the baseline has not" in capsys.readouterr().out
+    (results / "tables" / "gym_results_vs_paper.csv").unlink()
+    assert check_smoke(results, recorded) == 2  # claims, and the compared table gone
+    (results / "tables" / "gym_results_vs_paper.csv").write_text(text)
+    (baseline / "tables" / "gym_results_vs_paper.csv").write_text(text.replace("600", "601"))
+    with pytest.raises(SystemExit, match="was edited"):
+        check_smoke(results, recorded)

@@ -257,7 +257,7 @@ def test_a_train_job_gets_its_command_line_from_the_plan(tmp_path):
     plan = plan_of(cfg, tmp_path / "with space")
     folder = f"{tmp_path}/with space/results/runs/HalfCheetah-v5/ebp_nopgc/steps100-eval50/seeds0-1"
     assert plan.train_arguments("HalfCheetah-v5", "ebp_nopgc", "steps100-eval50", (0, 1)) == {
-        "algo": "ebp", "seeds": "0 1", "steps": "100", "until": "--until 50",
+        "algo": "ebp", "seeds": "0 1", "steps": 100, "until": "--until 50",
         "overrides": "--set alpha=0.05 diag_every=50 eval_every=50 hidden=16 pgc=false",
         "track": "--track tensorboard", "out": folder}  # the rule quotes out itself
     cfg["experiments"]["e"].pop("until")
@@ -265,7 +265,7 @@ def test_a_train_job_gets_its_command_line_from_the_plan(tmp_path):
     cfg["train"] = {}
     plan = plan_of(cfg, tmp_path)
     assert plan.train_arguments("HalfCheetah-v5", "td3", "steps100-eval50", (1,)) == {
-        "algo": "td3", "seeds": "1", "steps": "100", "until": "", "overrides": "--set eval_every=50",
+        "algo": "td3", "seeds": "1", "steps": 100, "until": "", "overrides": "--set eval_every=50",
         "track": "", "out": f"{tmp_path}/results/runs/HalfCheetah-v5/td3/steps100-eval50"}
 
 

@@ -5,6 +5,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 from workflow import results_lock
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -37,8 +39,23 @@ def test_a_held_folder_refuses_another_process_and_names_the_holder(tmp_path):
     assert hold_in_another_process(folder).returncode == 0  # free again: the next one holds it
 
 
-def test_a_lock_file_left_by_an_ended_process_is_no_lock(tmp_path):
-    (tmp_path / results_lock.RESULTS_LOCK).write_text("pid 1 on elsewhere, since then\n")
-    assert hold_in_another_process(tmp_path).returncode == 0
-    holder = (tmp_path / results_lock.RESULTS_LOCK).read_text()
-    assert holder.startswith("pid ") and "elsewhere" not in holder  # the new holder, alone
+def test_the_lock_goes_with_its_process_however_it_ends(tmp_path):
+    """A process that holds the lock and is killed (SIGKILL: no cleanup of its own) leaves its
+    holder line behind, and no lock: this process takes it."""
+    holder = subprocess.Popen(
+        [sys.executable, "-c", "import sys, time; from workflow import results_lock\n"
+         "results_lock.hold(sys.argv[1]); print('held', flush=True); time.sleep(60)",
+         str(tmp_path)], cwd=ROOT, stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline() == "held\n"
+        with pytest.raises(results_lock.ResultsInUse, match=f"pid {holder.pid} on "):
+            results_lock.hold(tmp_path)
+    finally:
+        holder.kill()
+        holder.wait(timeout=60)
+        holder.stdout.close()
+    lock = results_lock.hold(tmp_path)
+    try:
+        assert lock.read_text().startswith(f"pid {os.getpid()} on ")  # the new holder, alone
+    finally:
+        results_lock._HELD.pop().close()

@@ -526,16 +526,17 @@ class Plan:
 
     def train_arguments(self, task, variant, tag, group):
         """The arguments of the train job of one seed group (workflow/rules/train.smk fills them
-        into its command line, beside --task, --threads, --device and --diverged-ok), each
-        quoted for a shell, "" where it is left out: algo, seeds, steps, until (--until STAGE
-        when the run pauses short of its budget), overrides (--set with what differs from the
-        defaults), track (--track with the live views) and out (the group's folder)."""
+        into its command line, beside --task, --threads, --device and --diverged-ok), "" where
+        one is left out, each quoted for a shell but `out`, which the rule quotes: algo, seeds,
+        steps (an int, as Snakemake has recorded it), until (--until STAGE when the run pauses
+        short of its budget), overrides (--set with what differs from the defaults), track
+        (--track with the live views) and out (the group's folder)."""
         cell = self.cells[(task, variant, tag)]
         overrides = [f"{k}={str(v).lower() if isinstance(v, bool) else v}"  # as the CLI reads
                      for k, v in sorted(cell["overrides"].items())]
         track = self.train["track"]
         return {"algo": shlex.quote(cell["algo"]), "seeds": " ".join(map(str, group)),
-                "steps": str(cell["steps"]),
+                "steps": cell["steps"],
                 "until": f"--until {cell['stage']}" if cell["stage"] < cell["steps"] else "",
                 "overrides": f"--set {' '.join(map(shlex.quote, overrides))}" if overrides else "",
                 "track": f"--track {' '.join(map(shlex.quote, track))}" if track else "",
@@ -739,7 +740,6 @@ class Plan:
                                      f"both pool {r['variant']} seed {r['seed']} on {r['task']} "
                                      "with different budgets")
 
-    # -- outputs
     # -- the analysis rules' inputs, per experiment (workflow/rules/analysis.smk)
     def curve_sets(self, experiment):
         names = self.cfg["experiments"][experiment].get("curves") or []
@@ -782,6 +782,7 @@ class Plan:
         the runs, and is remade when one of them changes."""
         return sorted({f for e in self.experiments for f in self.run_files(e, ("run.json",))})
 
+    # -- outputs
     def tidy_files(self, experiment):
         base = f"{self.root}/tidy/{experiment}"
         return [f"{base}.csv", f"{base}_diagnostics.csv", f"{base}_value_profiles.csv",
