@@ -57,6 +57,10 @@ def snapshot(results="results/paper", out=HERE) -> pd.DataFrame:
 
 
 if __name__ == "__main__":
+    if len(sys.argv) > 2 or sys.argv[1:] and not Path(sys.argv[1]).is_dir():
+        sys.exit(f"error: {' '.join(sys.argv[1:])!r} is not a results folder; usage: python -m "
+                 "studies.first_column.snapshot [RESULTS] (default results/paper, which may be "
+                 "missing: the committed runs alone)")
     tidy = snapshot(*sys.argv[1:2])
     print(f"{tidy.groupby(['task', 'variant', 'seed']).ngroups} runs summarised into "
           f"{HERE.relative_to(Path.cwd()) if HERE.is_relative_to(Path.cwd()) else HERE}")
