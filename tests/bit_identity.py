@@ -172,9 +172,14 @@ def table_text(header: list, rows: list) -> str:
     return text.getvalue()
 
 
+def table_digest(header: list, rows: list) -> str:
+    """sha256 of the table as table_text writes it."""
+    return hashlib.sha256(table_text(header, rows).encode()).hexdigest()
+
+
 def csv_digest(path: Path, drop=()) -> str:
     """sha256 of a CSV with the columns `drop` removed (rows re-written as csv writes them)."""
-    return hashlib.sha256(table_text(*read_table(path, drop)).encode()).hexdigest()
+    return table_digest(*read_table(path, drop))
 
 
 def compare_table(name: str, old: tuple, new: tuple, changes: dict) -> tuple:
@@ -219,7 +224,7 @@ def compare_table(name: str, old: tuple, new: tuple, changes: dict) -> tuple:
         return keyed
 
     old_keyed, new_keyed = by_key(*old), by_key(*new)
-    for row, found in {**old_keyed, **new_keyed}.items():
+    for row in {**old_keyed, **new_keyed}:
         if len(old_keyed.get(row, ())) > 1 or len(new_keyed.get(row, ())) > 1:
             note(False, f"row {row} is there more than once")
         elif row not in new_keyed:
@@ -248,10 +253,10 @@ def write_smoke(results: Path) -> dict:
     """Copy the smoke tables (time columns removed) into SMOKE_BASELINE; {name: sha256}."""
     digests = {}
     for name, path in smoke_tables(results).items():
-        text = table_text(*read_table(path))
+        table = read_table(path)
         (SMOKE_BASELINE / name).parent.mkdir(parents=True, exist_ok=True)
-        (SMOKE_BASELINE / name).write_text(text)
-        digests[name] = hashlib.sha256(text.encode()).hexdigest()
+        (SMOKE_BASELINE / name).write_text(table_text(*table))
+        digests[name] = table_digest(*table)
     return digests
 
 
@@ -275,7 +280,7 @@ def check_smoke(results: Path, recorded: dict) -> int:
             sys.exit(f"error: {SMOKE_BASELINE.name}/{name}, the baseline's copy of the table, is "
                      f"missing; take the baseline again with --write-smoke")
         old = read_table(SMOKE_BASELINE / name)
-        if hashlib.sha256(table_text(*old).encode()).hexdigest() != recorded[name]:
+        if table_digest(*old) != recorded[name]:
             sys.exit(f"error: {SMOKE_BASELINE.name}/{name} does not match its digest in "
                      f"{BASELINE.name}: the baseline was edited; take it again with --write-smoke")
         try:

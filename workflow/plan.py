@@ -758,7 +758,7 @@ class Plan:
         benchmarks = self.benchmark_files(experiment).values()
         files = {(split_bundle_path(p) or (p,))[0] for paths in benchmarks for p in paths}
         return {"runs": self.run_files(experiment, ("run.json",)), "benchmarks": sorted(files),
-                "tidy": f"{self.root}/tidy/{experiment}.csv"}
+                "tidy": self.tidy_table(experiment)}
 
     def runtime_paper(self, experiment):
         ref = self.experiments[experiment]["runtime_paper"]
@@ -770,7 +770,7 @@ class Plan:
     def gains_inputs(self, experiment):
         """The gains table's inputs: the tidy table, the paper's results, the optional CSVs."""
         e = self.experiments[experiment]
-        files = {"tidy": f"{self.root}/tidy/{experiment}.csv",
+        files = {"tidy": self.tidy_table(experiment),
                  "paper": repo_path(e["paper_results"])}
         for key in ("versions", "outside"):
             if e["gains"].get(key):
@@ -783,6 +783,10 @@ class Plan:
         return sorted({f for e in self.experiments for f in self.run_files(e, ("run.json",))})
 
     # -- outputs
+    def tidy_table(self, experiment):
+        """The experiment's tidy table (analysis.tidy), the first of its tidy_files."""
+        return f"{self.root}/tidy/{experiment}.csv"
+
     def tidy_files(self, experiment):
         base = f"{self.root}/tidy/{experiment}"
         return [f"{base}.csv", f"{base}_diagnostics.csv", f"{base}_value_profiles.csv",

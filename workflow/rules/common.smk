@@ -161,7 +161,7 @@ def settings_variants(wildcards):
 
 
 def pooled_tidy(kind):
-    return [f"{RESULTS}/tidy/{e}.csv" for e in PLAN.pool(kind)]
+    return [PLAN.tidy_table(e) for e in PLAN.pool(kind)]
 
 
 REFERENCE_SCORES = repo_path(PLAN.analysis["reference_scores"])
