@@ -94,6 +94,24 @@ def test_halfcheetah_truncates_at_limit():
             assert not terminated and truncated == (t == limit)
 
 
+def test_hopper_v4_is_v5_but_for_the_terminal_bonus():
+    """studies/first_column/README.md item 12: in Gymnasium 1.4 Hopper-v4 and -v5 step the same
+    simulation; v4 pays the healthy reward (1) on the terminating step as well."""
+    from studies.first_column.hopper_v4 import compare
+
+    falls = compare("uniform", episodes=4)
+    stands = compare("pd_noise", episodes=1)
+    for row in (falls, stands):
+        assert row["obs_max_abs_diff"] == 0.0 and row["flags_equal"]
+        assert row["reward_max_abs_diff_other_steps"] == 0.0
+    assert falls["terminated"] == 4 and stands["truncated"] == 1 and stands["steps"] == 1000
+    # 1 up to rounding: (forward + 1) - ctrl in v4 against (forward + 0) - ctrl in v5
+    for key in ("reward_diff_terminal_min", "reward_diff_terminal_max", "return_diff_min",
+                "return_diff_max"):
+        assert falls[key] == pytest.approx(1.0, abs=1e-9)
+    assert stands["return_diff_min"] == stands["return_diff_max"] == 0.0
+
+
 def test_pybullet_clients_are_separate_and_headless():
     import pybullet
 

@@ -22,6 +22,95 @@ VARIANTS = ("td3", "ebp")
 TASKS = ["HalfCheetah-v5", "Ant-v5", "Hopper-v5", "Walker2d-v5", "Humanoid-v5",
          "BipedalWalker-v3", "InvertedDoublePendulum-v5", "InvertedPendulum-v5"]
 PAPER = "tables/paper/gym_results.csv"
+INTERIM_TASK = "Hopper-v5"
+INTERIM_EVERY = 25_000  # the interim table's steps: every 25K that some EBP seed reached
+
+
+def interim_table(tidy: pd.DataFrame, out_prefix, task: str = INTERIM_TASK) -> pd.DataFrame:
+    """EBP against TD3 on `task` at every INTERIM_EVERY step up to 200K that an EBP seed has
+    reached, while the EBP runs are on their way: each side's seeds, means with t-intervals,
+    the Welch difference and its verdict with the minimum of seeds
+    (analysis.gains.target_above_baseline, the 200K table's own). Writes OUT_PREFIX.{md,csv}."""
+    from analysis import stats
+    from analysis.gains import fmt, per_seed_at, target_above_baseline
+    from analysis.io import write_csv, write_text
+    from analysis.tables import markdown_table
+
+    reached = tidy.loc[(tidy["variant"] == "ebp") & (tidy["task"] == task), "step"]
+    rows = []
+    for step in range(INTERIM_EVERY, STEP + 1, INTERIM_EVERY):
+        if not (reached >= step).any():
+            break
+        row = target_above_baseline(tidy, [task], step).iloc[0].to_dict()
+        for variant in VARIANTS:
+            values = per_seed_at(tidy, variant, task, step)
+            iv = stats.mean_interval([values]) if len(values) else None
+            row.update({f"{variant}_n": len(values),
+                        f"{variant}_seeds": "; ".join(fmt(v) for v in values),
+                        f"{variant}_mean": iv.estimate if iv else float("nan"),
+                        f"{variant}_low": iv.low if iv else float("nan"),
+                        f"{variant}_high": iv.high if iv else float("nan")})
+        rows.append(row)
+    frame = pd.DataFrame(rows)
+    write_csv(f"{out_prefix}.csv", frame)
+
+    def cell(r, variant):
+        return (f"{fmt(r[f'{variant}_mean'])} [{fmt(r[f'{variant}_low'])}, "
+                f"{fmt(r[f'{variant}_high'])}] ({r[f'{variant}_n']})")
+
+    table = markdown_table(
+        ["step", "EBP per seed", "EBP mean [t 95%] (n)", "TD3 per seed", "TD3 mean [t 95%] (n)",
+         "EBP - TD3 [Welch t 95%]", "verdict"],
+        [[f"{r['step'] // 1000}K", r["ebp_seeds"] or "-", cell(r, "ebp"), r["td3_seeds"] or "-",
+          cell(r, "td3"), f"{fmt(r['difference'])} [{fmt(r['low'])}, {fmt(r['high'])}]",
+          r["verdict"]] for r in rows])
+    write_text(f"{out_prefix}.md", "\n".join([
+        f"# EBP against TD3 on {task} on the way to 200K (interim)", "",
+        f"Every {INTERIM_EVERY // 1000}K step that an EBP seed has reached. Each evaluation is "
+        "the mean return of 10 episodes; the seeds of the two variants are independent "
+        "(nothing is paired). A verdict needs 5 seeds per variant; the study's verdict is the "
+        "200K row of first_column_gains.md.", "", table, ""]))
+    return frame
+
+
+def interim_figure(tidy: pd.DataFrame, out_path, task: str = INTERIM_TASK) -> None:
+    """Every seed's learning curve of TD3 and EBP on `task` (one thin line a seed: with 2-5
+    seeds a mean and band would hide how far apart they are) and the paper's 200K cells, mean
+    +- std over its 10 seeds. Written as PNG (deterministic, unlike a PDF's creation date)."""
+    import analysis.figures  # noqa: F401  (selects matplotlib's Agg backend first)
+    import matplotlib.pyplot as plt
+
+    from analysis.io import write_atomic
+    from analysis.names import display_name
+    from analysis.style import style_of
+    from analysis.tables import load_paper_results
+
+    paper = load_paper_results(PAPER)
+    fig, ax = plt.subplots(figsize=(6.0, 3.6))
+    for offset, variant in zip((-3000, 3000), VARIANTS):
+        color = style_of(variant).color
+        runs = tidy[(tidy["task"] == task) & (tidy["variant"] == variant)]
+        for k, (seed, run) in enumerate(runs.sort_values("step").groupby("seed")):
+            ax.plot(run["step"], run["return"], color=color, lw=0.8, alpha=0.75,
+                    label=f"{display_name(variant)} (ours, {runs['seed'].nunique()} seeds)"
+                    if k == 0 else None)
+        cell = paper[(paper["task"] == task) & (paper["algo"] == variant)
+                     & (paper["step"] == STEP)]
+        if len(cell):
+            ax.errorbar(STEP + offset, cell["mean"].iloc[0], yerr=cell["std"].iloc[0], fmt="o",
+                        color=color, ms=5, capsize=3, markeredgecolor="black",
+                        label=f"{display_name(variant)}, the paper at 200K (mean ± std, n = 10)")
+    ax.set_xlim(0, STEP + 8000)
+    ax.set_xlabel("environment steps", fontsize=8)
+    ax.set_ylabel("average return (10 episodes)", fontsize=8)
+    ax.set_title(f"{task}: every seed, on the way to 200K", fontsize=10)
+    ax.tick_params(labelsize=7)
+    ax.xaxis.set_major_formatter(plt.FuncFormatter(lambda x, _: f"{x / 1000:g}K"))
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, loc="upper left")
+    fig.tight_layout()
+    write_atomic(Path(out_path), lambda f: fig.savefig(f, format="png", dpi=150), mode="wb")
+    plt.close(fig)
 
 
 def snapshot(results="results/paper", out=HERE) -> pd.DataFrame:
@@ -53,6 +142,8 @@ def snapshot(results="results/paper", out=HERE) -> pd.DataFrame:
     gains_table(tidy, PAPER, TASKS, [STEP], out / "tables" / "first_column_gains",
                 versions=versions, outside=outside)
     per_seed_table(tidy, out / "tables" / "first_column_per_seed")
+    interim_table(tidy, out / "tables" / "first_column_interim")
+    interim_figure(tidy, out / "tables" / "first_column_interim.png")
     return tidy
 
 
