@@ -102,14 +102,58 @@ def test_hopper_v4_is_v5_but_for_the_terminal_bonus():
     falls = compare("uniform", episodes=4)
     stands = compare("pd_noise", episodes=1)
     for row in (falls, stands):
-        assert row["obs_max_abs_diff"] == 0.0 and row["flags_equal"]
-        assert row["reward_max_abs_diff_other_steps"] == 0.0
-    assert falls["terminated"] == 4 and stands["truncated"] == 1 and stands["steps"] == 1000
+        assert row["obs_identical"] and row["flags_identical"]
+        assert row["rewards_identical_other_steps"]
+    assert falls["terminated_v4"] == falls["terminated_v5"] == 4 and falls["truncated_v5"] == 0
+    assert stands["truncated_v5"] == 1 and stands["terminated_v5"] == 0
+    assert stands["steps"] == 1000
     # 1 up to rounding: (forward + 1) - ctrl in v4 against (forward + 0) - ctrl in v5
     for key in ("reward_diff_terminal_min", "reward_diff_terminal_max", "return_diff_min",
                 "return_diff_max"):
         assert falls[key] == pytest.approx(1.0, abs=1e-9)
     assert stands["return_diff_min"] == stands["return_diff_max"] == 0.0
+
+
+class _ScriptedHopper:
+    """Stands in for one version in `compare`: an observation per step from `obs_at(t)`, and
+    termination at step `ends_at`."""
+
+    def __init__(self, ends_at, obs_at=lambda t: np.zeros(11), reward=1.0):
+        self.ends_at, self.obs_at, self.reward, self.t = ends_at, obs_at, reward, 0
+
+    def reset(self, seed=None):
+        self.t = 0
+        return self.obs_at(0), {}
+
+    def step(self, action):
+        self.t += 1
+        return self.obs_at(self.t), self.reward, self.t == self.ends_at, False, {}
+
+    def close(self):
+        pass
+
+
+@pytest.mark.parametrize("v4, v5, expect", [
+    # v4 ends a step earlier: counted for v4 alone, and its reward is a terminal one
+    (_ScriptedHopper(3), _ScriptedHopper(4),
+     {"flags_identical": False, "terminated_v4": 1, "terminated_v5": 0, "steps": 3,
+      "rewards_identical_other_steps": True, "obs_identical": True}),
+    # a NaN observation against a finite one is a difference (max() of |diff| dropped it), and
+    # so is -0.0 against 0.0: bit for bit
+    (_ScriptedHopper(2, lambda t: np.full(11, np.nan)), _ScriptedHopper(2),
+     {"obs_identical": False, "flags_identical": True}),
+    (_ScriptedHopper(2, lambda t: np.full(11, -0.0)), _ScriptedHopper(2),
+     {"obs_identical": False}),
+    (_ScriptedHopper(5, reward=float("nan")), _ScriptedHopper(5),
+     {"rewards_identical_other_steps": False}),
+])
+def test_the_version_comparison_reports_each_kind_of_difference(monkeypatch, v4, v5, expect):
+    import envs.gym_tasks
+    from studies.first_column.hopper_v4 import compare
+
+    monkeypatch.setattr(envs.gym_tasks, "make_gym", lambda task: v4 if task == "Hopper-v4" else v5)
+    row = compare("uniform", episodes=1)
+    assert {key: row[key] for key in expect} == expect
 
 
 def test_pybullet_clients_are_separate_and_headless():

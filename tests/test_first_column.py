@@ -14,7 +14,10 @@ def curves(variant, per_seed: dict, task="Hopper-v5") -> list[dict]:
             for seed, points in per_seed.items() for step, r in points.items()]
 
 
-TD3 = {s: {25_000: 20 + s, 50_000: 200 + 10 * s, 75_000: 300 + s} for s in range(5)}
+STEPS = range(25_000, 200_001, 25_000)
+# TD3 everywhere to 200K: the table's steps must come from EBP's runs alone
+TD3 = {s: {step: step / 250 + (10 * s if step == 50_000 else s) for step in STEPS}
+       for s in range(5)}
 
 
 def test_the_steps_an_ebp_seed_reached_with_welch_by_hand(tmp_path):
@@ -24,6 +27,7 @@ def test_the_steps_an_ebp_seed_reached_with_welch_by_hand(tmp_path):
     assert out["step"].tolist() == [25_000, 50_000, 75_000]  # 100K: no EBP seed there
     row = out.set_index("step").loc[50_000]
     x, y = np.array([700.0, 720.0]), np.array([200.0 + 10 * s for s in range(5)])
+    assert out.set_index("step").loc[25_000, "td3_mean"] == pytest.approx(102)
     assert row["ebp_mean"] == pytest.approx(710) and row["td3_mean"] == pytest.approx(220)
     se = np.sqrt(x.var(ddof=1) / 2 + y.var(ddof=1) / 5)
     df = se ** 4 / ((x.var(ddof=1) / 2) ** 2 / 1 + (y.var(ddof=1) / 5) ** 2 / 4)
@@ -32,20 +36,35 @@ def test_the_steps_an_ebp_seed_reached_with_welch_by_hand(tmp_path):
     assert row["verdict"] == "inconclusive (2 seeds < 5)"
     assert row["ebp_seeds"] == "700; 720" and row["ebp_n"] == 2 and row["td3_n"] == 5
     one = out.set_index("step").loc[75_000]  # one EBP seed: no interval, no verdict
-    assert one["ebp_n"] == 1 and np.isnan(one["low"]) and one["verdict"].startswith("inconclusive")
+    assert one["ebp_n"] == 1 and one["ebp_mean"] == 1000
+    assert np.isnan(one["ebp_low"]) and np.isnan(one["ebp_high"]) and np.isnan(one["low"])
+    assert one["verdict"] == "inconclusive (1 seed < 5)"
     text = (tmp_path / "interim.md").read_text()
     assert "| 50K | 700; 720 | 710 [" in text and "(nothing is paired)" in text
 
 
-def test_five_seeds_give_a_verdict(tmp_path):
-    ebp = {s: {25_000: 400 + s, 50_000: 150 + s} for s in range(5)}
+def test_five_seeds_give_a_verdict_and_200k_is_a_row(tmp_path):
+    ebp = {s: {step: 150 + s if step == 50_000 else 2000 + s for step in STEPS}
+           for s in range(5)}
     tidy = pd.DataFrame(curves("td3", TD3) + curves("ebp", ebp))
     out = interim_table(tidy, tmp_path / "interim").set_index("step")["verdict"]
-    assert out.to_dict() == {25_000: "supported", 50_000: "contradicted"}
+    assert list(out.index) == list(STEPS)  # 25K ... 200K, the last included
+    assert out[50_000] == "contradicted" and (out.drop(50_000) == "supported").all()
+
+
+def test_a_run_without_finite_returns_is_not_called_not_run(tmp_path):
+    ebp = {0: {25_000: float("nan")}, 1: {25_000: float("nan")}}
+    tidy = pd.DataFrame(curves("td3", TD3) + curves("ebp", ebp))
+    row = interim_table(tidy, tmp_path / "interim").iloc[0]
+    assert (row["ebp_runs"], row["ebp_n"]) == (2, 0)
+    assert row["verdict"] == "no finite return (ebp: 2 runs)"
+    assert "(0 of 2 runs)" in (tmp_path / "interim.md").read_text()
 
 
 def test_no_ebp_run_no_rows_and_the_figure_still_draws(tmp_path):
     tidy = pd.DataFrame(curves("td3", TD3))
     assert interim_table(tidy, tmp_path / "interim").empty
+    assert list(pd.read_csv(tmp_path / "interim.csv").columns)[:2] == ["task", "step"]
+    assert "No EBP seed on Hopper-v5 has reached 25K yet." in (tmp_path / "interim.md").read_text()
     interim_figure(tidy, tmp_path / "interim.png")
     assert (tmp_path / "interim.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

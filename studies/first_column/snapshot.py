@@ -26,50 +26,65 @@ INTERIM_TASK = "Hopper-v5"
 INTERIM_EVERY = 25_000  # the interim table's steps: every 25K that some EBP seed reached
 
 
+INTERIM_COLUMNS = ["task", "step", "difference", "low", "high", "method", "verdict"] + [
+    f"{variant}_{key}" for variant in VARIANTS
+    for key in ("runs", "n", "seeds", "mean", "low", "high")]
+
+
 def interim_table(tidy: pd.DataFrame, out_prefix, task: str = INTERIM_TASK) -> pd.DataFrame:
     """EBP against TD3 on `task` at every INTERIM_EVERY step up to 200K that an EBP seed has
-    reached, while the EBP runs are on their way: each side's seeds, means with t-intervals,
-    the Welch difference and its verdict with the minimum of seeds
+    reached, while the EBP runs are on their way: each side's runs and finite returns, means
+    with t-intervals, the Welch difference and its verdict with the minimum of seeds
     (analysis.gains.target_above_baseline, the 200K table's own). Writes OUT_PREFIX.{md,csv}."""
     from analysis import stats
     from analysis.gains import fmt, per_seed_at, target_above_baseline
     from analysis.io import write_csv, write_text
     from analysis.tables import markdown_table
 
-    reached = tidy.loc[(tidy["variant"] == "ebp") & (tidy["task"] == task), "step"]
+    on_task = tidy[tidy["task"] == task]
+    reached = on_task.loc[on_task["variant"] == "ebp", "step"]
     rows = []
     for step in range(INTERIM_EVERY, STEP + 1, INTERIM_EVERY):
         if not (reached >= step).any():
             break
         row = target_above_baseline(tidy, [task], step).iloc[0].to_dict()
         for variant in VARIANTS:
-            values = per_seed_at(tidy, variant, task, step)
+            values = per_seed_at(tidy, variant, task, step)  # the finite returns
+            runs = on_task.loc[(on_task["variant"] == variant) & (on_task["step"] == step),
+                               "seed"].nunique()
             iv = stats.mean_interval([values]) if len(values) else None
-            row.update({f"{variant}_n": len(values),
+            row.update({f"{variant}_runs": runs, f"{variant}_n": len(values),
                         f"{variant}_seeds": "; ".join(fmt(v) for v in values),
                         f"{variant}_mean": iv.estimate if iv else float("nan"),
                         f"{variant}_low": iv.low if iv else float("nan"),
                         f"{variant}_high": iv.high if iv else float("nan")})
+            if runs > len(values) and row["verdict"] == "not run":
+                row["verdict"] = f"no finite return ({variant}: {runs} runs)"
         rows.append(row)
-    frame = pd.DataFrame(rows)
+    frame = pd.DataFrame(rows, columns=INTERIM_COLUMNS)
     write_csv(f"{out_prefix}.csv", frame)
 
     def cell(r, variant):
+        n, runs = r[f"{variant}_n"], r[f"{variant}_runs"]
         return (f"{fmt(r[f'{variant}_mean'])} [{fmt(r[f'{variant}_low'])}, "
-                f"{fmt(r[f'{variant}_high'])}] ({r[f'{variant}_n']})")
+                f"{fmt(r[f'{variant}_high'])}] ({n}{'' if n == runs else f' of {runs} runs'})")
 
     table = markdown_table(
         ["step", "EBP per seed", "EBP mean [t 95%] (n)", "TD3 per seed", "TD3 mean [t 95%] (n)",
          "EBP - TD3 [Welch t 95%]", "verdict"],
         [[f"{r['step'] // 1000}K", r["ebp_seeds"] or "-", cell(r, "ebp"), r["td3_seeds"] or "-",
           cell(r, "td3"), f"{fmt(r['difference'])} [{fmt(r['low'])}, {fmt(r['high'])}]",
-          r["verdict"]] for r in rows])
+          r["verdict"]] for r in rows]) if rows else \
+        f"No EBP seed on {task} has reached {INTERIM_EVERY // 1000}K yet."
     write_text(f"{out_prefix}.md", "\n".join([
         f"# EBP against TD3 on {task} on the way to 200K (interim)", "",
         f"Every {INTERIM_EVERY // 1000}K step that an EBP seed has reached. Each evaluation is "
         "the mean return of 10 episodes; the seeds of the two variants are independent "
-        "(nothing is paired). A verdict needs 5 seeds per variant; the study's verdict is the "
-        "200K row of first_column_gains.md.", "", table, ""]))
+        "(nothing is paired). A verdict needs 5 seeds per variant. The rows read the same runs "
+        "at several steps, and no verdict here is corrected for their number: the study's "
+        "verdict is the 200K row of first_column_gains.md. EBP starts learning at 10K, TD3 at "
+        "25K (the paper's Table), so at one environment step EBP has made more updates (at 50K "
+        "40K against 25K).", "", table, ""]))
     return frame
 
 
@@ -87,7 +102,7 @@ def interim_figure(tidy: pd.DataFrame, out_path, task: str = INTERIM_TASK) -> No
 
     paper = load_paper_results(PAPER)
     fig, ax = plt.subplots(figsize=(6.0, 3.6))
-    for offset, variant in zip((-3000, 3000), VARIANTS):
+    for offset, variant in zip((3000, 7000), VARIANTS):
         color = style_of(variant).color
         runs = tidy[(tidy["task"] == task) & (tidy["variant"] == variant)]
         for k, (seed, run) in enumerate(runs.sort_values("step").groupby("seed")):
@@ -100,7 +115,7 @@ def interim_figure(tidy: pd.DataFrame, out_path, task: str = INTERIM_TASK) -> No
             ax.errorbar(STEP + offset, cell["mean"].iloc[0], yerr=cell["std"].iloc[0], fmt="o",
                         color=color, ms=5, capsize=3, markeredgecolor="black",
                         label=f"{display_name(variant)}, the paper at 200K (mean ± std, n = 10)")
-    ax.set_xlim(0, STEP + 8000)
+    ax.set_xlim(0, STEP + 12000)
     ax.set_xlabel("environment steps", fontsize=8)
     ax.set_ylabel("average return (10 episodes)", fontsize=8)
     ax.set_title(f"{task}: every seed, on the way to 200K", fontsize=10)
