@@ -266,7 +266,11 @@ def gain_three_ways(tidy, paper, tasks, step, target="ebp", baseline="td3",
         add(f"b) paper EBP / our TD3, the tasks with {min_seeds}+ seeds", [c for _, c in full],
             [t for t, _ in full], f"paper EBP (n = 10) over our per-seed TD3; the paper's own "
             f"gain on the same tasks: {fmt(own, 1)} %")
-    add("c) our EBP / our TD3", c, used_c, "our per-seed values, both variants")
+    with_paper = [t for t in used_c if t in used_a]  # the paper's own gain beside c), if it has it
+    add("c) our EBP / our TD3", c, used_c, "our per-seed values, both variants" + (
+        f"; the paper's own gain on the same tasks: "
+        f"{fmt(own_gain(paper, target, baseline, used_c, step), 1)} %"
+        if used_c and with_paper == used_c else ""))
     if outside is not None:
         for source, refs in outside_sources(outside, step):
             cells, used, dropped = [], [], []

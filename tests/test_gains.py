@@ -156,6 +156,9 @@ def test_the_table_kind_writes_its_files(tmp_path):
         assert (tmp_path / name).is_file()
     c = frames["gain"][frames["gain"]["way"].str.startswith("c)")].iloc[0]
     assert c["gain"] == pytest.approx(100 * (2350 / 701.6 - 1))
+    # beside it the paper's own EBP / TD3 - 1 on Hopper: 2303 / 653 - 1
+    assert c["cells"].endswith(f"the paper's own gain on the same tasks: "
+                               f"{100 * (2303 / 653 - 1):.1f} %")
 
 
 def test_the_papers_ebp_over_an_outside_td3():
@@ -211,3 +214,12 @@ def test_way_b_again_on_the_tasks_with_the_minimum_of_seeds():
         ways = gains.gain_three_ways(tidy_of(values), paper, ["Hopper-v5", "Ant-v5"],
                                      200_000)["way"]
         assert not ways.str.contains("5\\+ seeds").any()
+
+
+def test_way_c_on_a_task_the_paper_has_no_cell_for_names_no_paper_gain():
+    tidy = tidy_of({("td3", "cheetah-run"): [300, 320, 340], ("ebp", "cheetah-run"): [400, 420, 410]})
+    out = gains.gain_three_ways(tidy, load_paper_results(PAPER), ["cheetah-run"], 200_000,
+                                reps=500)
+    c = out[out["way"].str.startswith("c)")].iloc[0]
+    assert c["cells"] == "our per-seed values, both variants"
+    assert c["gain"] == pytest.approx(100 * (410 / 320 - 1))
