@@ -14,7 +14,8 @@ DISPLAY_NAMES = {"ddpg": "DDPG", "td3": "TD3", "sac": "SAC", "bac": "BAC", "alh"
 QCVAE_ALGOS = ("ebp", "ebp_ddpg")
 
 SUITE_ORDER = ["gym", "pybullet", "dmc"]
-SUITE_DISPLAY = {"gym": "Gym", "pybullet": "PyBullet", "dmc": "DMControl", "toy": "ToyEnv"}
+SUITE_DISPLAY = {"gym": "Gym", "gym_v4": "Gym v4 (version check)", "pybullet": "PyBullet",
+                 "dmc": "DMControl", "toy": "ToyEnv"}
 
 # The paper ran Gym 0.26 / mujoco-py task versions that no longer load; we run -v5
 # (docs/envs.md lists what changed per task). BipedalWalker-v3 is unchanged.
@@ -32,6 +33,10 @@ PAPER_TASK_IDS = {
 }
 
 GYM_TASKS = list(dict.fromkeys(PAPER_TASK_IDS.values()))
+
+# Tasks read against another task's row of the paper's table: Hopper-v4 (the version check of
+# envs.VERSION_CHECK_TASKS) against the paper's Hopper-v3, as Hopper-v5 is.
+PAPER_ROW_ALIASES = {"Hopper-v4": "Hopper-v5"}
 
 
 def display_name(name: str, labels: dict | None = None) -> str:

@@ -5,6 +5,8 @@ docs/analysis.md; tables/paper/reference_scores.csv is written by `build_referen
 - Gym: min = the mean return of a uniform-random policy on the task we run (-v5), measured by
   `measure_random_policy_scores` (tables/paper/random_policy_scores.csv); max = the paper's best
   2M-step mean over its eight algorithms (Table tab:mojoco_res, tables/paper/gym_results.csv).
+- Gym v4 (the version check, Hopper-v4): min = its measured uniform-random policy; max = that of
+  the Gym task it stands beside (Hopper-v5: both are the paper's Hopper-v3 row).
 - PyBullet: min = measured uniform-random policy; max = TD3's score in rl-baselines3-zoo's
   benchmark.md (the paper has no PyBullet table; TD3 is the algorithm EBP builds on).
 - DMControl: min 0, max 1000 (every dm_control suite reward is in [0, 1] and an episode is 1000
@@ -130,6 +132,15 @@ def build_reference_scores(gym_results, random_scores, out_path, include_toy: bo
         rows.append({"suite": "toy", "task": "ToyEnv", "min_score": steps * lo,
                      "max_score": steps * hi, "min_source": src.format("min"),
                      "max_source": src.format("max")})
+    # the version check (Hopper-v4): its own random policy, the max of the task it stands beside
+    from .names import PAPER_ROW_ALIASES
+    gym_rows = {row["task"]: row for row in rows if row["suite"] == "gym"}
+    for alias, ours in PAPER_ROW_ALIASES.items():
+        if ours in gym_rows:
+            lo, lo_src = random_min(alias)
+            rows.append({"suite": _envs.suite_of(alias), "task": alias, "min_score": lo,
+                         "max_score": gym_rows[ours]["max_score"], "min_source": lo_src,
+                         "max_source": gym_rows[ours]["max_source"]})
     frame = pd.DataFrame(rows, columns=REFERENCE_COLUMNS)
     write_csv(out_path, frame)
     return frame

@@ -22,7 +22,8 @@ import pandas as pd
 
 from . import stats
 from .io import read_bytes, write_csv, write_text
-from .names import PAPER_TASK_IDS, algo_sort_key, display_name, parse_step_label, step_label
+from .names import (PAPER_ROW_ALIASES, PAPER_TASK_IDS, algo_sort_key, display_name,
+                    parse_step_label, step_label)
 from .tidy import RunFileError, read_run_json, with_defaults
 
 log = logging.getLogger(__name__)
@@ -201,7 +202,8 @@ def _results_latex(cells, steps, variants, tasks, labels) -> str:
 
 def load_paper_results(paper_ref) -> pd.DataFrame:
     """The transcribed paper table (tables/paper/gym_results.csv) with our task ids in `task`
-    and integer steps (step labels such as '200K' are accepted)."""
+    and integer steps (step labels such as '200K' are accepted); each PAPER_ROW_ALIASES task
+    gets a copy of its paper rows (Hopper-v4 those of Hopper-v5, both the paper's Hopper-v3)."""
     paper = _read_table(paper_ref)
     if "task" not in paper.columns:
         unknown = sorted(set(paper["task_paper_id"]) - set(PAPER_TASK_IDS))
@@ -210,7 +212,9 @@ def load_paper_results(paper_ref) -> pd.DataFrame:
                              f"analysis.names.PAPER_TASK_IDS")
         paper["task"] = paper["task_paper_id"].map(PAPER_TASK_IDS)
     paper["step"] = paper["step"].map(parse_step_label)
-    return paper
+    aliases = [paper[paper["task"] == ours].assign(task=alias)
+               for alias, ours in PAPER_ROW_ALIASES.items() if alias not in set(paper["task"])]
+    return pd.concat([paper, *aliases], ignore_index=True)
 
 
 def compare_with_paper(cells: pd.DataFrame, paper_ref) -> pd.DataFrame:

@@ -69,8 +69,8 @@ def steppers_for(task, actions_n=4096, seed=0):
     actions = rng.uniform(space.low, space.high, size=(actions_n, space.shape[0])).astype(np.float32)
     suite = envs.suite_of(task)
     out = []
-    if suite in ("gym", "pybullet"):
-        maker = make_gym if suite == "gym" else make_pybullet
+    if suite in (*envs.GYMNASIUM_SUITES, "pybullet"):
+        maker = make_gym if suite in envs.GYMNASIUM_SUITES else make_pybullet
         raw = maker(task)
         core = maker(task)
         base = core.unwrapped
@@ -193,7 +193,7 @@ def proposed_make(task, seed):
     suite = envs.suite_of(task)
     if suite == "dmc":
         env = SeedOnFirstReset(fast_dmc_class()(task, seed), seed)
-    elif suite in ("gym", "pybullet"):
+    elif suite in (*envs.GYMNASIUM_SUITES, "pybullet"):
         env = envs.make(task, seed)
     else:
         return None
@@ -216,7 +216,7 @@ def wrapper_cost(task, rounds=7, n=20000, seed=0):
     action = real.action_space.sample()
     suite = envs.suite_of(task)
     stacks = {}
-    if suite in ("gym", "pybullet", "toy"):
+    if suite in (*envs.GYMNASIUM_SUITES, "pybullet", "toy"):
         inner = real.env if suite == "toy" else real.env.env  # below our wrappers
         obs64 = np.asarray(obs, dtype=np.float64)
 

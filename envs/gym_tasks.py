@@ -11,6 +11,10 @@ GYM_TASKS = [
     "HalfCheetah-v5", "Ant-v5", "Hopper-v5", "Walker2d-v5", "Humanoid-v5",
     "BipedalWalker-v3", "InvertedDoublePendulum-v5", "InvertedPendulum-v5",
 ]
+# A version check, not a task of the paper: Hopper-v4 steps v5's simulation (the same model and
+# bindings) with v3's reward, which pays the healthy bonus on the terminating step too
+# (studies/first_column/hopper_v4.py). Its own suite keeps it out of the Gym suite's claims.
+VERSION_CHECK_TASKS = ["Hopper-v4"]
 PYBULLET_TASKS = ["HalfCheetahBulletEnv-v0", "AntBulletEnv-v0", "HopperBulletEnv-v0", "Walker2DBulletEnv-v0"]
 # The paper's ids (Gym 0.26 + mujoco-py) -> the ids used here.
 PAPER_IDS = {
@@ -53,7 +57,9 @@ def make_gym(task: str) -> gym.Env:
         with warnings.catch_warnings():  # Box2D's SWIG bindings warn on import
             warnings.filterwarnings("ignore", category=DeprecationWarning)
             return gym.make(task)
-    with quiet_settotalmass():
+    with quiet_settotalmass(), warnings.catch_warnings():
+        # "Hopper-v4 is out of date": the version check runs it on purpose
+        warnings.filterwarnings("ignore", message=".*is out of date", category=DeprecationWarning)
         return gym.make(task)
 
 

@@ -402,12 +402,16 @@ def test_reference_scores_are_sourced_and_consistent():
     assert sorted(gym.index) == sorted(best.index)
     assert (gym.loc[best.index, "max_score"] == best).all()
     rand = pd.read_csv(PAPER_DIR / "random_policy_scores.csv").set_index("task")
-    measured = ref[ref.suite.isin(["gym", "pybullet"])].set_index("task")
+    measured = ref[ref.suite.isin(["gym", "gym_v4", "pybullet"])].set_index("task")
     assert (measured["min_score"] == rand.loc[measured.index, "mean"]).all()
+    # the version check: v5's simulation, +1 on each terminating step, and every random-action
+    # episode of Hopper terminates; its max is Hopper-v5's (both the paper's Hopper-v3 row)
+    assert rand.loc["Hopper-v4", "mean"] == pytest.approx(rand.loc["Hopper-v5", "mean"] + 1)
+    assert measured.loc["Hopper-v4", "max_score"] == measured.loc["Hopper-v5", "max_score"]
     dmc = ref[ref.suite == "dmc"]
     assert len(dmc) == 8 and (dmc.min_score == 0).all() and (dmc.max_score == 1000).all()
     envs = pytest.importorskip("envs")
-    for suite in ("gym", "pybullet", "dmc"):
+    for suite in ("gym", "gym_v4", "pybullet", "dmc"):
         assert set(envs.SUITES[suite]) == set(ref.loc[ref.suite == suite, "task"])
     from analysis.reference import toy_reward_bounds
     lo, hi = toy_reward_bounds(envs.toy_reward, envs.TOY_STATE_RANGE)

@@ -27,10 +27,10 @@ def _rollout(env, actions, seed=None):
 
 
 def test_registry():
-    assert list(envs.SUITES) == ["gym", "pybullet", "dmc", "toy"]
-    assert [len(v) for v in envs.SUITES.values()] == [8, 4, 8, 1]
+    assert list(envs.SUITES) == ["gym", "gym_v4", "pybullet", "dmc", "toy"]
+    assert [len(v) for v in envs.SUITES.values()] == [8, 1, 4, 8, 1]
     assert envs.TASKS == [t for v in envs.SUITES.values() for t in v]
-    assert len(set(envs.TASKS)) == len(envs.TASKS) == 21
+    assert len(set(envs.TASKS)) == len(envs.TASKS) == 22
     for suite, tasks in envs.SUITES.items():
         assert all(envs.suite_of(t) == suite for t in tasks)
     assert envs.max_episode_steps("BipedalWalker-v3") == 1600
@@ -57,7 +57,7 @@ def test_make_reset_step_deterministic(task):
     assert obs_space.dtype == np.float32 and len(obs_space.shape) == 1
     assert act_space.dtype == np.float32 and len(act_space.shape) == 1
     assert np.all(act_space.low < act_space.high)
-    if envs.suite_of(task) in ("gym", "pybullet"):  # our limit agrees with the registered one
+    if envs.suite_of(task) in (*envs.GYMNASIUM_SUITES, "pybullet"):  # the registered limit
         assert a.spec.max_episode_steps == envs.max_episode_steps(task)
 
     rng = np.random.default_rng(0)

@@ -68,3 +68,29 @@ def test_no_ebp_run_no_rows_and_the_figure_still_draws(tmp_path):
     assert "No EBP seed on Hopper-v5 has reached 25K yet." in (tmp_path / "interim.md").read_text()
     interim_figure(tidy, tmp_path / "interim.png")
     assert (tmp_path / "interim.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_the_snapshot_gives_hopper_v4_a_gains_table_of_its_own(tmp_path):
+    """A short real TD3 run on Hopper-v4 in the grid's folder layout: the snapshot copies it
+    and reads it against the paper's Hopper row in its own table, not in the eight tasks'."""
+    import shutil
+
+    from algorithms.train import train
+    from studies.first_column import snapshot as snap
+    from tests.helpers import small_hp
+
+    hp = small_hp("td3", steps=1000, start_steps=300, eval_every=500, eval_episodes=2,
+                  diag_every=500)
+    for seed in (0, 1):
+        train("td3", "Hopper-v4", [seed], hp,
+              tmp_path / "results/runs/Hopper-v4/td3" / snap.BUDGET, progress=False)
+    out = tmp_path / "study"
+    out.mkdir()
+    for name in ("v5_changes.csv", "outside_td3.csv"):
+        shutil.copy(snap.HERE / name, out / name)
+    tidy = snap.snapshot(tmp_path / "results", out)
+    assert set(tidy["task"]) == {"Hopper-v4"}
+    assert (out / "runs/Hopper-v4/td3" / snap.BUDGET / "seed1/eval.csv").is_file()
+    text = (out / "tables/first_column_v4_gains.md").read_text()
+    assert "| Hopper-v4 | n/a [n/a, n/a] | 0 | 653 ± 169 |" in text  # no 200K step in this run
+    assert "v3 -> v4: v5's simulation" in text

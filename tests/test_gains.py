@@ -223,3 +223,16 @@ def test_way_c_on_a_task_the_paper_has_no_cell_for_names_no_paper_gain():
     c = out[out["way"].str.startswith("c)")].iloc[0]
     assert c["cells"] == "our per-seed values, both variants"
     assert c["gain"] == pytest.approx(100 * (410 / 320 - 1))
+
+
+def test_hopper_v4_is_read_against_the_papers_hopper_row_in_a_family_of_its_own():
+    paper = load_paper_results(PAPER)
+    v4 = paper[paper["task"] == "Hopper-v4"].drop(columns="task").reset_index(drop=True)
+    v5 = paper[paper["task"] == "Hopper-v5"].drop(columns="task").reset_index(drop=True)
+    assert len(v4) == 24 and v4.equals(v5)  # 8 algorithms x 3 steps, the paper's Hopper-v3
+    ours = {("td3", "Hopper-v4"): [663, 605, 900, 700, 640]}
+    out = gains.baseline_vs_paper(tidy_of(ours), paper, ["Hopper-v4"], 200_000)
+    row = out.iloc[0]
+    assert (row["paper_mean"], row["paper_std"]) == (653, 169)
+    assert row["holm_p"] == pytest.approx(row["welch_p"])  # one task: Holm changes nothing
+

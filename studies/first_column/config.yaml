@@ -1,6 +1,7 @@
 # The paper's first column put to the test (issue 26; studies/first_column/README.md): TD3 at
 # 200K on the eight Gym tasks against the paper's TD3, and EBP against TD3 on Hopper-v5, where
-# 32 of the 51.2 points of the paper's 200K gain are.
+# 32 of the 51.2 points of the paper's 200K gain are; and TD3 on Hopper-v4 (v3's reward on
+# v5's simulation, README item 12), a version check in a suite of its own.
 #
 #   snakemake --cores 2 all --configfile studies/first_column/config.yaml
 #
@@ -54,5 +55,17 @@ experiments:
     results_steps: [200000]
     paper_results: tables/paper/gym_results.csv
     tables: [results, gains]
+    gains: {target: ebp, baseline: td3, versions: studies/first_column/v5_changes.csv, outside: studies/first_column/outside_td3.csv}
+    figures: [learning_curves]
+  first_column_v4:
+    description: TD3 on Hopper-v4, v3's reward on v5's simulation (the version check, README item 12), against the paper's Hopper TD3
+    variants: [td3]
+    tasks: [Hopper-v4]
+    seeds: [0, 1, 2, 3, 4]
+    budget: {steps: 2000000, eval_every: 5000}
+    until: 200000
+    results_steps: [200000]
+    paper_results: tables/paper/gym_results.csv
+    tables: [results, results_vs_paper, gains]
     gains: {target: ebp, baseline: td3, versions: studies/first_column/v5_changes.csv, outside: studies/first_column/outside_td3.csv}
     figures: [learning_curves]

@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import argparse
 import importlib.metadata as md
-import warnings
 from pathlib import Path
 
 import numpy as np
@@ -47,10 +46,7 @@ def compare(policy: str, episodes: int, seed: int = 0) -> dict:
     from envs.gym_tasks import make_gym
 
     act = POLICIES[policy]
-    with warnings.catch_warnings():  # "Hopper-v4 is out of date": known, and the point here
-        warnings.filterwarnings("ignore", category=DeprecationWarning)
-        v4 = make_gym("Hopper-v4")
-    v5 = make_gym("Hopper-v5")
+    v4, v5 = make_gym("Hopper-v4"), make_gym("Hopper-v5")
     rng = np.random.default_rng(seed)
     same_obs = same_flags = same_other_rewards = True
     steps, terminal_diffs, return_diffs, v5_returns = 0, [], [], []

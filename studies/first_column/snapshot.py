@@ -22,6 +22,7 @@ VARIANTS = ("td3", "ebp")
 TASKS = ["HalfCheetah-v5", "Ant-v5", "Hopper-v5", "Walker2d-v5", "Humanoid-v5",
          "BipedalWalker-v3", "InvertedDoublePendulum-v5", "InvertedPendulum-v5"]
 PAPER = "tables/paper/gym_results.csv"
+VERSION_CHECK = "Hopper-v4"  # TD3 on v3's reward with v5's simulation (README, item 12)
 INTERIM_TASK = "Hopper-v5"
 INTERIM_EVERY = 25_000  # the interim table's steps: every 25K that some EBP seed reached
 
@@ -156,6 +157,9 @@ def snapshot(results="results/paper", out=HERE) -> pd.DataFrame:
     outside = pd.read_csv(HERE / "outside_td3.csv")
     gains_table(tidy, PAPER, TASKS, [STEP], out / "tables" / "first_column_gains",
                 versions=versions, outside=outside)
+    if (tidy["task"] == VERSION_CHECK).any():  # item 12's runs, a Holm family of their own
+        gains_table(tidy, PAPER, [VERSION_CHECK], [STEP], out / "tables" / "first_column_v4_gains",
+                    versions=versions, outside=outside)
     per_seed_table(tidy, out / "tables" / "first_column_per_seed")
     interim_table(tidy, out / "tables" / "first_column_interim")
     interim_figure(tidy, out / "tables" / "first_column_interim.png")
