@@ -341,6 +341,19 @@ def target_above_baseline(tidy, tasks, step, target="ebp", baseline="td3", min_s
     return pd.DataFrame(rows)
 
 
+def baseline_vs_paper_lines(vs, baseline="td3", min_seeds=5) -> list[str]:
+    """The markdown of a baseline_vs_paper frame: its heading and table."""
+    return [f"### Our {baseline} against the paper's (Welch from the paper's mean, std, n = "
+            f"{PAPER_N}; Holm over the tasks with >= {min_seeds} seeds)", "", markdown_table(
+                ["task", "ours mean [t 95%]", "n", "paper mean ± std (n=10)", "Welch p",
+                 "Holm p", "verdict", "the paper's version -> ours", "outside references"],
+                [[r["task"], f"{fmt(r['ours_mean'])} [{fmt(r['ours_low'])}, "
+                  f"{fmt(r['ours_high'])}]", str(r["ours_n"]),
+                  f"{fmt(r['paper_mean'])} ± {fmt(r['paper_std'])}", fmt(r["welch_p"], 3),
+                  fmt(r["holm_p"], 3), r["verdict"], r["version_change"], r["outside"]]
+                 for _, r in vs.iterrows()])]
+
+
 # ------------------------------------------------------------------------------ the table kind
 def gains_table(tidy, paper_ref, tasks, steps, out_prefix, target="ebp", baseline="td3",
                 versions=None, outside=None, min_seeds=5, reps=20000) -> dict:
@@ -361,16 +374,7 @@ def gains_table(tidy, paper_ref, tasks, steps, out_prefix, target="ebp", baselin
         parts["vs_paper"].append(vs)
         parts["gain"].append(gain)
         parts["verdict"].append(verdict)
-        lines += [f"## Step {step}", "", f"### Our {baseline} against the paper's "
-                  f"(Welch from the paper's mean, std, n = {PAPER_N}; Holm over the tasks with "
-                  f">= {min_seeds} seeds)", ""]
-        lines.append(markdown_table(
-            ["task", "ours mean [t 95%]", "n", "paper mean ± std (n=10)", "Welch p", "Holm p",
-             "verdict", "v3/v2 -> v5", "outside references"],
-            [[r["task"], f"{fmt(r['ours_mean'])} [{fmt(r['ours_low'])}, {fmt(r['ours_high'])}]",
-              str(r["ours_n"]), f"{fmt(r['paper_mean'])} ± {fmt(r['paper_std'])}",
-              fmt(r["welch_p"], 3), fmt(r["holm_p"], 3), r["verdict"], r["version_change"],
-              r["outside"]] for _, r in vs.iterrows()]))
+        lines += [f"## Step {step}", ""] + baseline_vs_paper_lines(vs, baseline, min_seeds)
         lines += ["", f"### The average gain of {target} over {baseline}, % (the paper: "
                   "51.2 at 200K, 19.5 at 1M, 26.0 at 2M)", ""]
         lines.append(markdown_table(

@@ -13,7 +13,7 @@ DISPLAY_NAMES = {"ddpg": "DDPG", "td3": "TD3", "sac": "SAC", "bac": "BAC", "alh"
 # The algorithms with a Q-CVAE (the mechanism diagnostics, tables and figures).
 QCVAE_ALGOS = ("ebp", "ebp_ddpg")
 
-SUITE_ORDER = ["gym", "pybullet", "dmc"]
+SUITE_ORDER = ["gym", "gym_v4", "pybullet", "dmc"]
 SUITE_DISPLAY = {"gym": "Gym", "gym_v4": "Gym v4 (version check)", "pybullet": "PyBullet",
                  "dmc": "DMControl", "toy": "ToyEnv"}
 

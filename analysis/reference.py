@@ -23,6 +23,7 @@ import numpy as np
 import pandas as pd
 
 from .io import write_csv
+from .names import PAPER_ROW_ALIASES, PAPER_TASK_IDS
 
 REFERENCE_COLUMNS = ["suite", "task", "min_score", "max_score", "min_source", "max_source"]
 
@@ -104,7 +105,8 @@ def build_reference_scores(gym_results, random_scores, out_path, include_toy: bo
                                   f"(seed {int(r['seed'])}), measured with envs.make; "
                                   f"tables/paper/random_policy_scores.csv")
 
-    final = paper[paper["step"] == paper["step"].max()]
+    final = paper[(paper["step"] == paper["step"].max())
+                  & paper["task"].isin(set(PAPER_TASK_IDS.values()))]  # not the aliases' copies
     for task, group in final.groupby("task", sort=False):
         best = group.loc[group["mean"].idxmax()]
         lo, lo_src = random_min(task)
@@ -133,7 +135,6 @@ def build_reference_scores(gym_results, random_scores, out_path, include_toy: bo
                      "max_score": steps * hi, "min_source": src.format("min"),
                      "max_source": src.format("max")})
     # the version check (Hopper-v4): its own random policy, the max of the task it stands beside
-    from .names import PAPER_ROW_ALIASES
     gym_rows = {row["task"]: row for row in rows if row["suite"] == "gym"}
     for alias, ours in PAPER_ROW_ALIASES.items():
         if ours in gym_rows:

@@ -392,7 +392,7 @@ def test_hyperparameter_transcription():
     assert hp[("Policy update frequency d", "td3")] == "2"
 
 
-def test_reference_scores_are_sourced_and_consistent():
+def test_reference_scores_are_sourced_and_consistent(tmp_path):
     ref = pd.read_csv(PAPER_DIR / "reference_scores.csv")
     assert (ref["max_score"] > ref["min_score"]).all()
     assert ref["min_source"].str.len().min() > 10 and ref["max_source"].str.len().min() > 10
@@ -413,6 +413,16 @@ def test_reference_scores_are_sourced_and_consistent():
     envs = pytest.importorskip("envs")
     for suite in ("gym", "gym_v4", "pybullet", "dmc"):
         assert set(envs.SUITES[suite]) == set(ref.loc[ref.suite == suite, "task"])
+    # the paper-row aliases are the version-check suite's tasks, and a rebuild from the paper
+    # table as load_paper_results gives it (alias rows included) writes the same table
+    from analysis.names import PAPER_ROW_ALIASES
+    from analysis.reference import build_reference_scores
+    from analysis.tables import load_paper_results
+    assert set(PAPER_ROW_ALIASES) == set(envs.SUITES["gym_v4"])
+    build_reference_scores(load_paper_results(PAPER_DIR / "gym_results.csv"),
+                           PAPER_DIR / "random_policy_scores.csv", tmp_path / "reference_scores.csv")
+    assert ((tmp_path / "reference_scores.csv").read_text()
+            == (PAPER_DIR / "reference_scores.csv").read_text())
     from analysis.reference import toy_reward_bounds
     lo, hi = toy_reward_bounds(envs.toy_reward, envs.TOY_STATE_RANGE)
     toy = ref[ref.task == "ToyEnv"].iloc[0]

@@ -70,7 +70,7 @@ def test_no_ebp_run_no_rows_and_the_figure_still_draws(tmp_path):
     assert (tmp_path / "interim.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
-def test_the_snapshot_gives_hopper_v4_a_gains_table_of_its_own(tmp_path):
+def test_the_snapshot_gives_hopper_v4_a_table_of_its_own(tmp_path):
     """A short real TD3 run on Hopper-v4 in the grid's folder layout: the snapshot copies it
     and reads it against the paper's Hopper row in its own table, not in the eight tasks'."""
     import shutil
@@ -91,6 +91,7 @@ def test_the_snapshot_gives_hopper_v4_a_gains_table_of_its_own(tmp_path):
     tidy = snap.snapshot(tmp_path / "results", out)
     assert set(tidy["task"]) == {"Hopper-v4"}
     assert (out / "runs/Hopper-v4/td3" / snap.BUDGET / "seed1/eval.csv").is_file()
-    text = (out / "tables/first_column_v4_gains.md").read_text()
+    text = (out / "tables/first_column_v4_vs_paper.md").read_text()
+    assert "average gain" not in text and "outside td3 runs" not in text
     assert "| Hopper-v4 | n/a [n/a, n/a] | 0 | 653 ± 169 |" in text  # no 200K step in this run
     assert "v3 -> v4: v5's simulation" in text

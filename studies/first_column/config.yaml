@@ -9,9 +9,11 @@
 # settings and budget folder (steps2000000-eval5000, one seed per job), paused at 200K
 # (`until`, docs/checkpoint.md "Stages") with their checkpoints kept, so the paper's config
 # later continues these folders to 1M and 2M instead of training them again. EBP is the paper's
-# literal reading (cvae_q_z: encoder, the default: docs/ebp.md). Cost at paper widths, one core
-# each: TD3 ~6 ms per update (40 runs x 175K updates: ~12-30 core-hours with evaluation,
-# depending on the machine), EBP 65-73 ms per update (5 runs x 190K updates: ~3.5-8 h each).
+# literal reading (cvae_q_z: encoder, the default: docs/ebp.md). The Hopper-v4 runs are not in
+# config/paper.yaml and stay at 200K. `all` trains all 50 runs; Snakemake picks their order.
+# Cost at paper widths, one core each: TD3 ~6 ms per update (45 runs x 175K updates: ~13-34
+# core-hours with evaluation, depending on the machine), EBP 65-73 ms per update (5 runs x 190K
+# updates: ~3.5-8 h each).
 
 results: results/paper
 
@@ -66,6 +68,5 @@ experiments:
     until: 200000
     results_steps: [200000]
     paper_results: tables/paper/gym_results.csv
-    tables: [results, results_vs_paper, gains]
-    gains: {target: ebp, baseline: td3, versions: studies/first_column/v5_changes.csv, outside: studies/first_column/outside_td3.csv}
+    tables: [results, results_vs_paper]
     figures: [learning_curves]

@@ -129,6 +129,23 @@ def interim_figure(tidy: pd.DataFrame, out_path, task: str = INTERIM_TASK) -> No
     plt.close(fig)
 
 
+def version_check_table(tidy, out_prefix, versions, outside) -> pd.DataFrame:
+    """TD3 on Hopper-v4 at 200K against the paper's Hopper TD3 (README item 12): the first
+    section of the gains table alone, its Holm family this one task. (The gains table's other
+    sections would show the paper's Hopper EBP and the outside v3 runs under Hopper-v4.)"""
+    from analysis.gains import baseline_vs_paper, baseline_vs_paper_lines
+    from analysis.io import write_csv, write_text
+    from analysis.tables import load_paper_results
+
+    vs = baseline_vs_paper(tidy, load_paper_results(PAPER), [VERSION_CHECK], STEP,
+                           versions=versions, outside=outside)
+    write_csv(f"{out_prefix}.csv", vs)
+    write_text(f"{out_prefix}.md", "\n".join(
+        [f"# {VERSION_CHECK}, the version check, at step {STEP}", "",
+         *baseline_vs_paper_lines(vs), ""]))
+    return vs
+
+
 def snapshot(results="results/paper", out=HERE) -> pd.DataFrame:
     from analysis.gains import gains_table
     from analysis.snapshot import collect
@@ -158,8 +175,7 @@ def snapshot(results="results/paper", out=HERE) -> pd.DataFrame:
     gains_table(tidy, PAPER, TASKS, [STEP], out / "tables" / "first_column_gains",
                 versions=versions, outside=outside)
     if (tidy["task"] == VERSION_CHECK).any():  # item 12's runs, a Holm family of their own
-        gains_table(tidy, PAPER, [VERSION_CHECK], [STEP], out / "tables" / "first_column_v4_gains",
-                    versions=versions, outside=outside)
+        version_check_table(tidy, out / "tables" / "first_column_v4_vs_paper", versions, outside)
     per_seed_table(tidy, out / "tables" / "first_column_per_seed")
     interim_table(tidy, out / "tables" / "first_column_interim")
     interim_figure(tidy, out / "tables" / "first_column_interim.png")
