@@ -262,15 +262,14 @@ def gain_three_ways(tidy, paper, tasks, step, target="ebp", baseline="td3",
     # coming in): which tasks enter is fixed by how many seeds ran, never by their values
     full = [(task, cell) for task, cell in zip(used_b, b) if cell[1][2] >= min_seeds]
     if full and len(full) < len(b):
-        own = own_gain(paper, target, baseline, [t for t, _ in full], step)
+        used = [t for t, _ in full]
         add(f"b) paper EBP / our TD3, the tasks with {min_seeds}+ seeds", [c for _, c in full],
-            [t for t, _ in full], f"paper EBP (n = 10) over our per-seed TD3; the paper's own "
-            f"gain on the same tasks: {fmt(own, 1)} %")
-    with_paper = [t for t in used_c if t in used_a]  # the paper's own gain beside c), if it has it
+            used, "paper EBP (n = 10) over our per-seed TD3; "
+            + own_gain_note(paper, target, baseline, used, step))
+    # beside c) the paper's own gain, where the paper has every one of its tasks
     add("c) our EBP / our TD3", c, used_c, "our per-seed values, both variants" + (
-        f"; the paper's own gain on the same tasks: "
-        f"{fmt(own_gain(paper, target, baseline, used_c, step), 1)} %"
-        if used_c and with_paper == used_c else ""))
+        "; " + own_gain_note(paper, target, baseline, used_c, step)
+        if used_c and set(used_c) <= set(used_a) else ""))
     if outside is not None:
         for source, refs in outside_sources(outside, step):
             cells, used, dropped = [], [], []
@@ -284,12 +283,17 @@ def gain_three_ways(tidy, paper, tasks, step, target="ebp", baseline="td3",
                 cells.append(((*p_t, PAPER_N), (float(r["mean"]), float(r["std"]),
                                                 int(r["n_seeds"]))))
                 used.append(task)
-            own = own_gain(paper, target, baseline, used, step)
-            note = (f"paper EBP (n = 10) over {source} ({refs['env_version'].iloc[0]}); the "
-                    f"paper's own gain on the same tasks: {fmt(own, 1)} %") + (
+            note = (f"paper EBP (n = 10) over {source} ({refs['env_version'].iloc[0]}); "
+                    + own_gain_note(paper, target, baseline, used, step)) + (
                 f"; left out (baseline mean <= 0): {' '.join(dropped)}" if dropped else "")
             add(f"b') paper EBP / outside TD3: {source}", cells, used, note)
     return pd.DataFrame(rows)
+
+
+def own_gain_note(paper, target, baseline, tasks, step) -> str:
+    """The words that set the paper's own gain beside a reading on the same tasks."""
+    own = own_gain(paper, target, baseline, tasks, step)
+    return f"the paper's own gain on the same tasks: {fmt(own, 1)} %"
 
 
 def own_gain(paper, target, baseline, tasks, step) -> float:
