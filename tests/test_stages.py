@@ -7,9 +7,9 @@ import sys
 import pytest
 
 from algorithms import registry
-from algorithms.train import TrainingDiverged, train
+from algorithms.train import TrainingDiverged, TrainingInterrupted, train
 from tests.helpers import small_hp
-from tests.test_checkpoint import assert_same_results, ckpt_steps
+from tests.test_checkpoint import assert_same_results, ckpt_steps, interrupt_at
 
 LOOP = {"start_steps": 200, "eval_every": 200, "eval_episodes": 1, "diag_every": 100}
 SMALL = {"ebp": {"cvae_hidden": 16, "cvae_q_z": "encoder"}}
@@ -35,6 +35,24 @@ def test_a_run_heading_for_a_stage_says_so_while_it_runs(tmp_path):
     train("td3", "ToyEnv", [0], hp, tmp_path, progress=False, callback=look)
     assert seen[500]["status"] == "running" and seen[500]["until"] == 600
     assert seen[700]["status"] == "running" and "until" not in seen[700]
+
+
+def test_a_resumed_run_states_its_stage_before_its_next_evaluation(tmp_path):
+    """Resumed from a checkpoint mid-interval and heading for a stage, run.json says "until" from
+    the first step on, not only from the next evaluation (make status's ETA was to the budget
+    for up to one evaluation interval after every resume)."""
+    hp, seen = hp_of("td3", 1200), {}
+    with pytest.raises(TrainingInterrupted):  # SIGTERM mid-interval, as the long runs stop
+        train("td3", "ToyEnv", [0], hp, tmp_path, progress=False, until=600,
+              callback=interrupt_at(250))
+
+    def look(step):
+        seen.setdefault(step, record(tmp_path, 0))
+    train("td3", "ToyEnv", [0], hp, tmp_path, progress=False, until=600, callback=look)
+    first = min(seen)  # the first step after the resume, before the evaluation at 400
+    assert first < 400 and record(tmp_path, 0)["status"] == "paused"
+    assert seen[first]["status"] == "running" and seen[first]["until"] == 600
+    assert seen[first]["resumes"][-1]["step"] == 250
 
 
 @pytest.mark.parametrize("algo", ["td3", "ebp"])
