@@ -358,7 +358,8 @@ class _Run:
                 output.record["until"] = self.stage
             else:
                 output.record.pop("until", None)
-            output.write_record()  # now, not at the next evaluation: a resumed run's ETA too
+            if not getattr(output, "replacing", False):  # --fresh: the old run stays till then
+                output.write_record()  # now, not at the next evaluation: a resumed run's ETA too
         tracking.start(self.outputs, self.track)  # the rows held so far, then each new one
         if self.progress:
             self.progress.total = self.stage
