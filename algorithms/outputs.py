@@ -23,6 +23,7 @@ class SeedOutput:
         self.record = record
         self.eval_rows, self.diag_rows, self.diag_columns = [], [], ["step"]
         self.tracker = None  # algorithms/tracking.py: optional views of the rows
+        self.replacing = False  # --fresh over a finished run: its files stay till the first eval
 
     def track(self, tracker):
         """Every row from now on also goes to tracker, after the rows already held."""

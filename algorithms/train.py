@@ -358,7 +358,7 @@ class _Run:
                 output.record["until"] = self.stage
             else:
                 output.record.pop("until", None)
-            if not getattr(output, "replacing", False):  # --fresh: the old run stays till then
+            if not output.replacing:  # --fresh: the old run stays till its first evaluation
                 output.write_record()  # now, not at the next evaluation: a resumed run's ETA too
         tracking.start(self.outputs, self.track)  # the rows held so far, then each new one
         if self.progress:
@@ -481,7 +481,7 @@ class _Run:
             output.add_eval(step, member_returns, wall)
             output.write_diagnostics()
             output.write_record(steps_done=step, wall_s=wall)
-            if getattr(output, "replacing", False):  # the replaced run's last file goes now
+            if output.replacing:  # the replaced run's last file goes now
                 (output.folder / "value_profile.csv").unlink(missing_ok=True)
                 output.replacing = False
         if self.progress:
