@@ -22,7 +22,9 @@ RUN_FILES = ("eval.csv", "diagnostics.csv", "run.json", "value_profile.csv")
 def collect(results, out=None, experiment_of=lambda budget: budget) -> list[dict]:
     """analysis.tidy records of every seed folder under RESULTS/runs/<task>/<variant>/<budget>/
     that holds an eval.csv; with `out`, each run's small files are copied (atomically) to
-    OUT/runs/... as well. experiment_of(budget folder) names the record's experiment."""
+    OUT/runs/... as well, unless the copy there has gone further (a larger steps_done: the run
+    started over on another machine), which is then kept and recorded instead.
+    experiment_of(budget folder) names the record's experiment."""
     import envs
 
     results = Path(results)
@@ -38,13 +40,30 @@ def collect(results, out=None, experiment_of=lambda budget: budget) -> list[dict
         records.append({"experiment": experiment_of(budget), "suite": envs.suite_of(task),
                         "task": task, "variant": variant, "algo": algo,
                         "seed": int(run_dir.name[4:]), "run_dir": str(run_dir)})
-        if out is not None:
-            for name in RUN_FILES:
-                if (run_dir / name).is_file():
-                    data = (run_dir / name).read_bytes()
-                    write_atomic(Path(out) / "runs" / task / variant / budget / run_dir.name / name,
-                                 lambda f, data=data: f.write(data), mode="wb")
+        if out is None:
+            continue
+        copy_dir = Path(out) / "runs" / task / variant / budget / run_dir.name
+        ahead, behind = steps_done(copy_dir), steps_done(run_dir)
+        if ahead is not None and (behind is None or ahead > behind):
+            # e.g. a run started over on a new machine: the copy is the further one, and the
+            # same run (deterministic on CPU) reaches it again; never overwrite it with less
+            print(f"kept {copy_dir} (step {ahead}) over {run_dir} (step {behind}): the copy has "
+                  "gone further", file=sys.stderr)
+            records[-1]["run_dir"] = str(copy_dir)
+            continue
+        for name in RUN_FILES:
+            if (run_dir / name).is_file():
+                data = (run_dir / name).read_bytes()
+                write_atomic(copy_dir / name, lambda f, data=data: f.write(data), mode="wb")
     return records
+
+
+def steps_done(run_dir: Path):
+    """run.json's steps_done of a seed folder, or None when it has none readable."""
+    try:
+        return int(json.loads((Path(run_dir) / "run.json").read_text())["steps_done"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
 
 
 def snapshot(results, out) -> list[dict]:

@@ -640,3 +640,31 @@ def test_random_damage_to_a_bundle_ends_in_a_result_or_one_line(good, tmp_path, 
         load_diagnostics(records, problems)
         assert all("\n" not in p for p in problems)
     assert outcomes["opened"] > 20 and outcomes["refused"] > 100, outcomes
+
+
+def test_a_snapshot_never_replaces_a_copy_that_has_gone_further(tmp_path, capsys):
+    """A run started over on a new machine (its results folder lost) is behind its committed
+    copy until it passes it: the copy is kept, and the record points at it; once the run is
+    further along, its files replace the copy."""
+    from analysis.snapshot import collect
+
+    def seed_folder(root, steps_done, returns):
+        folder = root / "runs" / "Hopper-v5" / "ebp" / "steps2000000-eval5000" / "seed3"
+        folder.mkdir(parents=True, exist_ok=True)
+        (folder / "run.json").write_text(json.dumps({"algo": "ebp", "steps_done": steps_done}))
+        (folder / "eval.csv").write_text("step,return_mean\n" + "".join(
+            f"{5000 * i},{r}\n" for i, r in enumerate(returns)))
+        return folder
+
+    results, out = tmp_path / "results", tmp_path / "study"
+    committed = seed_folder(out, 10_000, [15.6, 20.0, 372.0])
+    seed_folder(results, 5_000, [15.6, 20.0])
+    records = collect(results, out)
+    assert records[0]["run_dir"] == str(committed)
+    assert committed.joinpath("eval.csv").read_text().endswith("10000,372.0\n")
+    assert "has gone further" in capsys.readouterr().err
+    ahead = seed_folder(results, 15_000, [15.6, 20.0, 372.0, 400.0])
+    records = collect(results, out)
+    assert records[0]["run_dir"] == str(ahead)
+    assert committed.joinpath("eval.csv").read_text().endswith("15000,400.0\n")
+    assert json.loads(committed.joinpath("run.json").read_text())["steps_done"] == 15_000
