@@ -1,7 +1,8 @@
 """Carrying the first-column study's unfinished runs to a new machine
 (studies/first_column/carry.py): a run stopped by SIGTERM, packed with its checkpoint, unpacked
-into an empty results folder and resumed there equals the run made straight; a corrupt carried
-file is refused in one line; a run that reached its stage drops its carried checkpoint."""
+into an empty results folder and resumed there equals the run made straight, also where the
+committed run files have gone past the checkpoint; a corrupt carried file is refused in one line;
+a run that reached its stage drops its carried checkpoint."""
 import json
 
 import pytest
@@ -56,7 +57,8 @@ def test_packed_unpacked_and_resumed_equals_straight(tmp_path, straight):
     assert not (study / "checkpoints" / "ToyEnv" / "ebp" / "seed0").exists()
 
 
-def test_a_corrupt_or_stale_carried_checkpoint_is_refused(tmp_path):
+def test_a_corrupt_carried_checkpoint_is_refused_and_one_behind_its_run_files_resumes(
+        tmp_path, straight):
     first, study = tmp_path / "first", tmp_path / "study"
     with pytest.raises(TrainingInterrupted):
         train("ebp", "ToyEnv", [0], HP, run_dir(first), progress=False, until=1000,
@@ -74,13 +76,25 @@ def test_a_corrupt_or_stale_carried_checkpoint_is_refused(tmp_path):
     pt.write_bytes(bytes(data[:100]))
     with pytest.raises(CheckpointError, match="truncated"):
         unpack(tmp_path / "second", study)
-    # run files committed after the checkpoint was carried: the pair no longer matches
+    # committed run files past the checkpoint (an earlier run of the seed that went further and
+    # lost its checkpoint): the checkpoint is restored without them, and the resume makes the
+    # steps after it again, equal to the run made straight
     pt.write_bytes(original)
-    committed = study / "runs" / "ToyEnv" / "ebp" / BUDGET / "seed0" / "run.json"
-    record = json.loads(committed.read_text())
-    committed.write_text(json.dumps({**record, "steps_done": 400}))
-    with pytest.raises(CheckpointError, match="past its carried checkpoint"):
-        unpack(tmp_path / "second", study)
+    first_ahead = tmp_path / "ahead"
+    with pytest.raises(TrainingInterrupted):
+        train("ebp", "ToyEnv", [0], HP, run_dir(first_ahead), progress=False, until=1000,
+              callback=interrupt_at(600))
+    collect(first_ahead, study)  # the committed copy now reaches step 600, the carry 250
+    second = tmp_path / "second"
+    assert unpack(second, study) == [
+        "ToyEnv ebp seed 0: restored at step 250; the same train command resumes it (its "
+        "committed run files reach step 600: the resume makes the steps after the checkpoint "
+        "again)"]
+    assert not (run_dir(second) / "seed0").exists()  # no run files of another moment
+    train("ebp", "ToyEnv", [0], HP, run_dir(second), progress=False, until=1000)
+    record = json.loads((run_dir(second) / "seed0" / "run.json").read_text())
+    assert record["status"] == "paused" and record["resumes"][-1]["step"] == 250
+    assert_same_results(straight, run_dir(second), [0])
 
 
 def test_a_running_run_is_not_carried(tmp_path):

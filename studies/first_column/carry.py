@@ -12,7 +12,8 @@ checkpoint of every run stopped by a signal to studies/first_column/checkpoints/
 seed<S>/; a carried checkpoint of a run now paused at its stage or finished is removed (it stays
 in RESULTS). A run still running is left out, with a line. unpack: each carried checkpoint whose
 run RESULTS lacks or has not got as far, after checking its size and sha256 against its record,
-with the run's committed files, into RESULTS/runs/<task>/<variant>/steps2000000-eval5000/. A
+with the run's committed files (unless they are past the checkpoint: the resume writes the rows
+as of the checkpoint), into RESULTS/runs/<task>/<variant>/steps2000000-eval5000/. A
 checkpoint is data only (docs/checkpoint.md, "The file format"): loading one never runs code.
 """
 from __future__ import annotations
@@ -115,10 +116,7 @@ def unpack(results="results/paper", out=HERE) -> list[str]:
         if meta is None:
             continue
         committed = Path(out) / "runs" / task / variant / BUDGET / carried.name
-        if (steps_done(committed) or 0) > meta["step"]:
-            raise CheckpointError(f"{name}: its committed run files (step "
-                                  f"{steps_done(committed)}) are past its carried checkpoint "
-                                  f"(step {meta['step']}); pack again after stopping the run")
+        committed_step = steps_done(committed) or 0
         run_dir = Path(results) / "runs" / task / variant / BUDGET / carried.name
         store = group_folder(run_dir.parent, [seed])
         there = CheckpointStore(store).latest_meta()
@@ -131,13 +129,20 @@ def unpack(results="results/paper", out=HERE) -> list[str]:
             lines.append(f"{name}: a process may be writing {run_dir} (status running, step "
                          f"{reached}); stop it, then unpack again")
             continue
-        for file in RUN_FILES:
+        # Committed run files past the checkpoint come from an earlier run of the seed whose own
+        # checkpoint is lost (or from after the pack): they are not copied, since the resume
+        # writes the rows as of its checkpoint and makes the later ones again, the same rows
+        # (a restart or resume reproduces a run bit for bit: docs/checkpoint.md).
+        ahead = committed_step > meta["step"]
+        for file in () if ahead else RUN_FILES:
             if (committed / file).is_file():
                 run_dir.mkdir(parents=True, exist_ok=True)
                 shutil.copyfile(committed / file, run_dir / file)
         copy_pair(meta, store)
         lines.append(f"{name}: restored at step {meta['step']}; the same train command "
-                     "resumes it")
+                     "resumes it" + (f" (its committed run files reach step {committed_step}: "
+                                     "the resume makes the steps after the checkpoint again)"
+                                     if ahead else ""))
     return lines
 
 
