@@ -18,14 +18,13 @@ checkpoint is data only (docs/checkpoint.md, "The file format"): loading one nev
 """
 from __future__ import annotations
 
-import json
 import shutil
 import sys
 from pathlib import Path
 
 from algorithms.checkpoint import CheckpointError, CheckpointStore, file_digest, group_folder
-from algorithms.stages import recorded_state
 from analysis.snapshot import RUN_FILES, steps_done
+from analysis.status import read_run
 
 HERE = Path(__file__).resolve().parent
 BUDGET = "steps2000000-eval5000"
@@ -67,13 +66,6 @@ def seed_folders(results):
         yield from sorted(Path(results).glob(f"runs/*/{variant}/{BUDGET}/seed*"))
 
 
-def state_of(run_dir: Path):
-    try:
-        return recorded_state(json.loads((run_dir / "run.json").read_text()))
-    except (OSError, ValueError, AttributeError):
-        return None
-
-
 def pack(results="results/paper", out=HERE) -> list[str]:
     """Carry the checkpoint of every stopped run (after the snapshot has copied its files);
     returns one line per run."""
@@ -81,14 +73,14 @@ def pack(results="results/paper", out=HERE) -> list[str]:
     for run_dir in seed_folders(results):
         task, variant, seed = run_dir.parts[-4], run_dir.parts[-3], int(run_dir.name[4:])
         name, carried = f"{task} {variant} seed {seed}", carried_folder(out, task, variant, seed)
-        state = state_of(run_dir)
+        state = read_run(run_dir)["state"]
         if state in ("paused", "finished"):
             if carried.is_dir():
                 shutil.rmtree(carried)
                 lines.append(f"{name}: {state}; its carried checkpoint removed")
             continue
         if state != "stopped":
-            lines.append(f"{name}: {state or 'unreadable'}, not carried (stop it with SIGTERM "
+            lines.append(f"{name}: {state}, not carried (stop it with SIGTERM "
                          "first: a stopped run has a checkpoint of its last step)")
             continue
         meta = checked_latest(group_folder(run_dir.parent, [seed]))
@@ -125,7 +117,7 @@ def unpack(results="results/paper", out=HERE) -> list[str]:
             lines.append(f"{name}: RESULTS is at step {reached}, not behind the carried "
                          f"checkpoint (step {meta['step']}); left as it is")
             continue
-        if state_of(run_dir) == "running":
+        if read_run(run_dir)["state"] == "running":
             lines.append(f"{name}: a process may be writing {run_dir} (status running, step "
                          f"{reached}); stop it, then unpack again")
             continue
