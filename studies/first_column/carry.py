@@ -23,12 +23,10 @@ import sys
 from pathlib import Path
 
 from algorithms.checkpoint import CheckpointError, CheckpointStore, file_digest, group_folder
+from algorithms.io import write_atomic
 from analysis.snapshot import RUN_FILES, steps_done
 from analysis.status import read_run
-
-HERE = Path(__file__).resolve().parent
-BUDGET = "steps2000000-eval5000"
-VARIANTS = ("td3", "ebp")
+from studies.first_column.snapshot import BUDGET, HERE, VARIANTS, snapshot
 
 
 def carried_folder(out, task, variant, seed) -> Path:
@@ -53,11 +51,10 @@ def checked_latest(folder: Path):
 def copy_pair(meta, into: Path) -> None:
     """The checkpoint pair of META into INTO, replacing whatever pairs were there (the .pt
     first, then its record, as CheckpointStore.save: a kill in between leaves no record of it)."""
-    into.mkdir(parents=True, exist_ok=True)
     data = Path(meta["path"])
-    shutil.copyfile(data, into / f".{data.name}.part")
-    (into / f".{data.name}.part").replace(into / data.name)
-    shutil.copyfile(data.with_suffix(".json"), into / data.with_suffix(".json").name)
+    for source in (data, data.with_suffix(".json")):
+        with open(source, "rb") as f:
+            write_atomic(into / source.name, lambda out: shutil.copyfileobj(f, out), mode="wb")
     CheckpointStore(into).prune(keep=meta["step"])
 
 
@@ -147,7 +144,6 @@ def main(argv) -> None:
         sys.exit(f"error: {results} has no runs/ folder to pack")
     try:
         if argv[0] == "pack":
-            from studies.first_column.snapshot import snapshot
             snapshot(results)  # the run files and tables of the same moment as the checkpoints
             lines = pack(results)
         else:
