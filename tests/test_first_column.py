@@ -95,3 +95,40 @@ def test_the_snapshot_gives_hopper_v4_a_table_of_its_own(tmp_path):
     assert "average gain" not in text and "outside td3 runs" not in text
     assert "| Hopper-v4 | n/a [n/a, n/a] | 0 | 653 ± 169 |" in text  # no 200K step in this run
     assert "v3 -> v4: v5's simulation" in text
+
+
+def test_every_seed_reads_each_evaluation_step_the_slowest_ebp_seed_has_reached(tmp_path):
+    five_k = range(5_000, 200_001, 5_000)
+    td3 = {s: {step: step / 250 + s for step in five_k} for s in range(5)}
+    # seed 2 stops at 15K, seed 0 at 30K: the every-seed table ends at 15K, the 25K one has 25K
+    ebp = {0: {step: 500 for step in range(5_000, 30_001, 5_000)},
+           1: {step: 600 for step in range(5_000, 20_001, 5_000)},
+           2: {5_000: 40, 10_000: 60, 15_000: 80}}
+    tidy = pd.DataFrame(curves("td3", td3) + curves("ebp", ebp))
+    out = interim_table(tidy, tmp_path / "every", every=5_000, every_seed=True)
+    assert out["step"].tolist() == [5_000, 10_000, 15_000]
+    assert (out["ebp_n"] == 3).all() and (out["td3_n"] == 5).all()
+    assert out.set_index("step").loc[15_000, "ebp_mean"] == pytest.approx((500 + 600 + 80) / 3)
+    assert (out["verdict"] == "inconclusive (3 seeds < 5)").all()
+    assert interim_table(tidy, tmp_path / "any")["step"].tolist() == [25_000]
+    text = (tmp_path / "every.md").read_text()
+    assert "every EBP seed has reached" in text and "3 rows" in text
+    assert "| 15K | 500; 600; 80 |" in text
+
+
+def test_steps_where_both_sides_are_the_same_initial_actors_are_named(tmp_path):
+    # before any update both variants evaluate each seed's same initial actor: 5K is one sample
+    td3 = {s: {5_000: 10 + s, 10_000: 20 + s} for s in range(5)}
+    ebp = {s: {5_000: 10 + s, 10_000: 300 + s} for s in range(5)}
+    tidy = pd.DataFrame(curves("td3", td3) + curves("ebp", ebp))
+    interim_table(tidy, tmp_path / "every", every=5_000, every_seed=True)
+    text = (tmp_path / "every.md").read_text()
+    assert "At 5K the two sides read the same return seed by seed" in text
+    assert "10K the two" not in text and "5K, 10K" not in text
+    verdicts = pd.read_csv(tmp_path / "every.csv").set_index("step")["verdict"]
+    assert verdicts[5_000] == "no test (the same initial actors on both sides)"
+    assert verdicts[10_000] != verdicts[5_000]
+    assert "| 0 [n/a, n/a] | no test" in text
+    interim_table(pd.DataFrame(curves("td3", td3) + curves("ebp", {0: {10_000: 20}})),
+                  tmp_path / "none", every=5_000, every_seed=True)
+    assert "read the same return" not in (tmp_path / "none.md").read_text()

@@ -2,9 +2,11 @@
 variants under RESULTS/runs/<task>/{td3,ebp}/steps2000000-eval5000/ (finished, paused at a stage
 or still running: the tables say which and how far each got) -> a copy of each run's small files
 under studies/first_column/runs/ (commit them: checkpoints are not committed) and the study's
-tables at 200K under studies/first_column/tables/. A run committed under studies/first_column/runs/
-whose folder is gone from RESULTS (a fresh checkout) enters with its committed files. The workflow builds the same `gains` table
-(`snakemake --cores 2 all --configfile studies/first_column/config.yaml`) once every run exists.
+tables at 200K under studies/first_column/tables/, with two interim tables on Hopper-v5: every
+25K step some EBP seed has reached, and every 5K step each EBP seed has reached. A run committed
+under studies/first_column/runs/ whose folder is gone from RESULTS (a fresh checkout) enters with
+its committed files. The workflow builds the same `gains` table (`snakemake --cores 2 all
+--configfile studies/first_column/config.yaml`) once every run exists.
 
     python -m studies.first_column.snapshot [RESULTS]      (default results/paper)
 """
@@ -13,6 +15,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 
 HERE = Path(__file__).resolve().parent
@@ -25,6 +28,7 @@ PAPER = "tables/paper/gym_results.csv"
 VERSION_CHECK = "Hopper-v4"  # TD3 on v3's reward with v5's simulation (README, item 12)
 INTERIM_TASK = "Hopper-v5"
 INTERIM_EVERY = 25_000  # the interim table's steps: every 25K that some EBP seed reached
+EVAL_EVERY = 5_000  # the runs' evaluation interval (BUDGET's eval5000)
 
 
 INTERIM_COLUMNS = ["task", "step", "difference", "low", "high", "method", "verdict"] + [
@@ -32,25 +36,42 @@ INTERIM_COLUMNS = ["task", "step", "difference", "low", "high", "method", "verdi
     for key in ("runs", "n", "seeds", "mean", "low", "high")]
 
 
-def interim_table(tidy: pd.DataFrame, out_prefix, task: str = INTERIM_TASK) -> pd.DataFrame:
-    """EBP against TD3 on `task` at every INTERIM_EVERY step up to 200K that an EBP seed has
-    reached, while the EBP runs are on their way: each side's runs and finite returns, means
-    with t-intervals, the Welch difference and its verdict with the minimum of seeds
-    (analysis.gains.target_above_baseline, the 200K table's own). Writes OUT_PREFIX.{md,csv}."""
+def interim_steps(tidy: pd.DataFrame, task: str, every: int, every_seed: bool) -> list[int]:
+    """The multiples of `every` up to 200K that some EBP seed on `task` has evaluated, or with
+    `every_seed` that each EBP seed on it has (the last step each seed reached, the lowest)."""
+    ebp = tidy[(tidy["task"] == task) & (tidy["variant"] == "ebp")]
+    if ebp.empty:
+        return []
+    last = ebp.groupby("seed")["step"].max()
+    reached = last.min() if every_seed else last.max()
+    return list(range(every, min(reached, STEP) + 1, every))
+
+
+def interim_table(tidy: pd.DataFrame, out_prefix, task: str = INTERIM_TASK,
+                  every: int = INTERIM_EVERY, every_seed: bool = False) -> pd.DataFrame:
+    """EBP against TD3 on `task` at every `every` step up to 200K that an EBP seed has reached
+    (with `every_seed`, that every EBP seed has reached), while the EBP runs are on their way:
+    each side's runs and finite returns, means with t-intervals, the Welch difference and its
+    verdict with the minimum of seeds (analysis.gains.target_above_baseline, the 200K table's
+    own). Writes OUT_PREFIX.{md,csv}."""
     from analysis import stats
     from analysis.gains import fmt, per_seed_at, target_above_baseline
     from analysis.io import write_csv, write_text
     from analysis.tables import markdown_table
 
     on_task = tidy[tidy["task"] == task]
-    reached = on_task.loc[on_task["variant"] == "ebp", "step"]
-    rows = []
-    for step in range(INTERIM_EVERY, STEP + 1, INTERIM_EVERY):
-        if not (reached >= step).any():
-            break
+    steps = interim_steps(tidy, task, every, every_seed)
+    rows, equal = [], []  # equal: the steps where both sides' per-seed returns are the same
+    for step in steps:
         row = target_above_baseline(tidy, [task], step).iloc[0].to_dict()
+        sides = {variant: per_seed_at(tidy, variant, task, step) for variant in VARIANTS}
+        if len(sides["ebp"]) and len(sides["ebp"]) == len(sides["td3"]) \
+                and np.array_equal(sides["ebp"], sides["td3"]):
+            equal.append(step)
+            row.update(low=float("nan"), high=float("nan"),  # no interval for one sample
+                       verdict="no test (the same initial actors on both sides)")
         for variant in VARIANTS:
-            values = per_seed_at(tidy, variant, task, step)  # the finite returns
+            values = sides[variant]  # the finite returns
             runs = on_task.loc[(on_task["variant"] == variant) & (on_task["step"] == step),
                                "seed"].nunique()
             iv = stats.mean_interval([values]) if len(values) else None
@@ -76,17 +97,32 @@ def interim_table(tidy: pd.DataFrame, out_prefix, task: str = INTERIM_TASK) -> p
         [[f"{r['step'] // 1000}K", r["ebp_seeds"] or "-", cell(r, "ebp"), r["td3_seeds"] or "-",
           cell(r, "td3"), f"{fmt(r['difference'])} [{fmt(r['low'])}, {fmt(r['high'])}]",
           r["verdict"]] for r in rows]) if rows else \
-        f"No EBP seed on {task} has reached {INTERIM_EVERY // 1000}K yet."
+        f"No EBP seed on {task} has reached {every // 1000}K yet."
+    which = ("every EBP seed has reached (the step the slowest seed has evaluated bounds it)"
+             if every_seed else "an EBP seed has reached")
     write_text(f"{out_prefix}.md", "\n".join([
-        f"# EBP against TD3 on {task} on the way to 200K (interim)", "",
-        f"Every {INTERIM_EVERY // 1000}K step that an EBP seed has reached. Each evaluation is "
-        "the mean return of 10 episodes; the seeds of the two variants are independent "
-        "(nothing is paired). A verdict needs 5 seeds per variant. The rows read the same runs "
-        "at several steps, and no verdict here is corrected for their number: the study's "
+        f"# EBP against TD3 on {task} on the way to 200K (interim"
+        f"{', every seed' if every_seed else ''})", "",
+        f"Every {every // 1000}K step that {which}: {len(rows)} rows. Each evaluation is "
+        "the mean return of 10 episodes; the two variants' runs are separate runs under the "
+        "same seed numbers, compared as independent samples (nothing is paired). A verdict "
+        "needs 5 seeds per variant. The rows read the same runs at several steps, and no verdict here is corrected for their number: the study's "
         "verdict is the 200K row of first_column_gains.md. EBP starts learning at 10K, TD3 at "
         "25K (the paper's Table), so at one environment step EBP has made more updates (at 50K "
-        "40K against 25K).", "", table, ""]))
+        "40K against 25K).", *equal_sides_note(equal), "", table, ""]))
     return frame
+
+
+def equal_sides_note(equal: list[int]) -> list[str]:
+    """A sentence naming the steps where both sides read the same returns seed by seed: before
+    either variant's first update each seed evaluates the same initial actor under both, so
+    there the two sides are one sample, not two independent ones."""
+    if not equal:
+        return []
+    return ["", f"At {', '.join(f'{s // 1000}K' for s in equal)} the two sides read the same "
+            "return seed by seed: before any update each seed evaluates the same initial actor "
+            "under both variants, so there the sides are not independent: the Welch interval "
+            "does not apply and the row has no verdict."]
 
 
 def interim_figure(tidy: pd.DataFrame, out_path, task: str = INTERIM_TASK) -> None:
@@ -178,6 +214,9 @@ def snapshot(results="results/paper", out=HERE) -> pd.DataFrame:
         version_check_table(tidy, out / "tables" / "first_column_v4_vs_paper", versions, outside)
     per_seed_table(tidy, out / "tables" / "first_column_per_seed")
     interim_table(tidy, out / "tables" / "first_column_interim")
+    # every evaluation step all EBP seeds share (README item 18), uncorrected like the above
+    interim_table(tidy, out / "tables" / "first_column_interim_every_seed", every=EVAL_EVERY,
+                  every_seed=True)
     interim_figure(tidy, out / "tables" / "first_column_interim.png")
     return tidy
 
